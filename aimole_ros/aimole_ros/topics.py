@@ -1,0 +1,72 @@
+"""Names and quality-of-service profiles of every topic and service of the AI-MOLE rig.
+
+One table shared by the nodes, the recorder and the replay tool, so that a publisher and its
+subscribers (and the bag's ``offered_qos_profiles``) can never disagree.
+
+=============================  ======================================  ==============================
+topic / service                type                                    QoS
+=============================  ======================================  ==============================
+``/joint_states``              ``sensor_msgs/msg/JointState``          reliable, volatile, depth 1000
+``/effort_controller/commands``  ``std_msgs/msg/Float64MultiArray``    reliable, volatile, depth 1000
+``/aimole/reference``          ``trajectory_msgs/msg/JointTrajectory`` reliable, transient-local, 1
+``/aimole/input_trajectory``   ``aimole_msgs/msg/InputTrajectory``     reliable, transient-local, 1
+``/aimole/trial_result``       ``aimole_msgs/msg/TrialResult``         reliable, volatile, depth 10
+``/aimole/progress``           ``aimole_msgs/msg/LearningProgress``    reliable, volatile, depth 100
+``/aimole/learner_config``     ``std_msgs/msg/String`` (JSON)          reliable, transient-local, 1
+``/scara/reset``               ``std_srvs/srv/Trigger``                service
+=============================  ======================================  ==============================
+
+The streaming topics are reliable with a deep queue because the lockstep simulator answers
+every command with exactly one joint state: a dropped sample would stall the trial.
+The one-off messages (reference, input trajectory, learner configuration) are transient-local
+so that a subscriber that joins late (discovery is not instant) still gets the latest one.
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+JOINT_STATES = "/joint_states"
+EFFORT_COMMANDS = "/effort_controller/commands"
+REFERENCE = "/aimole/reference"
+INPUT_TRAJECTORY = "/aimole/input_trajectory"
+TRIAL_RESULT = "/aimole/trial_result"
+PROGRESS = "/aimole/progress"
+LEARNER_CONFIG = "/aimole/learner_config"
+RESET_SERVICE = "/scara/reset"
+
+STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+RESULT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+PROGRESS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: Every topic of an experiment: name -> (type string as in a bag, QoS it is published with).
+EXPERIMENT_TOPICS: dict[str, tuple[str, QoSProfile]] = {
+    JOINT_STATES: ("sensor_msgs/msg/JointState", STREAM_QOS),
+    EFFORT_COMMANDS: ("std_msgs/msg/Float64MultiArray", STREAM_QOS),
+    REFERENCE: ("trajectory_msgs/msg/JointTrajectory", LATCHED_QOS),
+    INPUT_TRAJECTORY: ("aimole_msgs/msg/InputTrajectory", LATCHED_QOS),
+    TRIAL_RESULT: ("aimole_msgs/msg/TrialResult", RESULT_QOS),
+    PROGRESS: ("aimole_msgs/msg/LearningProgress", PROGRESS_QOS),
+    LEARNER_CONFIG: ("std_msgs/msg/String", LATCHED_QOS),
+}

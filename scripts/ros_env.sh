@@ -1,0 +1,23 @@
+# Source this file (bash) to get the project's ROS 2 environment: the virtual environment, the
+# built colcon workspace, and DDS kept on loopback. Values the user has set already win, so a
+# real rig keeps its own ROS_DOMAIN_ID and discovery range.
+_aimole_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+export PATH="$_aimole_root/.venv/bin:$PATH"
+export VIRTUAL_ENV="$_aimole_root/.venv"
+export MPLBACKEND="${MPLBACKEND:-Agg}"
+# The pip-installed ROS packages live in the venv prefix; the workspace overlays it.
+case ":${AMENT_PREFIX_PATH:-}:" in
+  *":$_aimole_root/.venv:"*) ;;
+  *) export AMENT_PREFIX_PATH="$_aimole_root/.venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}" ;;
+esac
+export CMAKE_PREFIX_PATH="${CMAKE_PREFIX_PATH:-$AMENT_PREFIX_PATH}"
+if [ -f "$_aimole_root/ros_ws/install/setup.bash" ]; then
+  # colcon's setup scripts read unset variables; keep a caller's `set -u` from aborting them.
+  case $- in *u*) _aimole_nounset=1; set +u ;; *) _aimole_nounset= ;; esac
+  . "$_aimole_root/ros_ws/install/setup.bash"
+  [ -n "$_aimole_nounset" ] && set -u
+  unset _aimole_nounset
+fi
+unset _aimole_root
