@@ -1,6 +1,6 @@
 """An MCAP file writer whose file is a complete, indexed MCAP after every checkpoint.
 
-A recorder can be killed at any moment (SIGKILL, power cut of the controller). An ordinary MCAP
+A recorder can be killed at any moment (SIGKILL, out of memory, a crash). An ordinary MCAP
 writer leaves a file without summary and footer then, which many readers refuse. This writer
 keeps everything since the last checkpoint in memory and, at each checkpoint, writes it as one
 chunk followed by a fresh ``DataEnd``, summary (schemas, channels, statistics, chunk and
@@ -89,7 +89,7 @@ class CheckpointedMcapWriter:
         self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_TRUNC, 0o644)
         head = RecordBuilder()
         Header(profile=profile, library=library).write(head)
-        self._data_end = len(MAGIC) + head.count  # where the next data goes (old DataEnd)
+        self._data_end = 0  # where the next checkpoint writes (the previous DataEnd)
         self._pending_head = MAGIC + head.end()  # bytes due before the first checkpoint
         self._pending_records = RecordBuilder()  # schemas, channels, metadata since checkpoint
         self._pending_metadata: list[tuple[int, int, str]] = []  # (offset, length, name)

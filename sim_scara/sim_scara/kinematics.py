@@ -22,14 +22,11 @@ def tip_position(alpha, beta, lengths: tuple[float, float], xp: ModuleType = np)
             l1 * xp.sin(alpha) + l2 * xp.sin(alpha + beta))
 
 
-def tip_velocity(alpha, beta, alpha_dot, beta_dot, lengths: tuple[float, float],
-                 xp: ModuleType = np):
-    """Tip velocity ``J(q) qdot`` for scalars (``xp=math``) or arrays (``xp=numpy``)."""
+def tip_jacobian_entries(alpha, beta, lengths: tuple[float, float], xp: ModuleType = np):
+    """Entries ``(j11, j12, j21, j22)`` of ``d tip / d q`` for scalars (``xp=math``) or arrays."""
     l1, l2 = lengths
-    s1, c1 = xp.sin(alpha), xp.cos(alpha)
     s12, c12 = xp.sin(alpha + beta), xp.cos(alpha + beta)
-    w12 = alpha_dot + beta_dot
-    return (-l1 * s1 * alpha_dot - l2 * s12 * w12, l1 * c1 * alpha_dot + l2 * c12 * w12)
+    return (-l1 * xp.sin(alpha) - l2 * s12, -l2 * s12, l1 * xp.cos(alpha) + l2 * c12, l2 * c12)
 
 
 def forward_kinematics(q: np.ndarray, params: ScaraParams | None = None) -> np.ndarray:
@@ -57,12 +54,8 @@ def tip_jacobian(q: np.ndarray, params: ScaraParams | None = None) -> np.ndarray
     """Jacobian ``d tip / d q`` of the tip position, shape ``q.shape[:-1] + (2, 2)``."""
     params = params or ScaraParams()
     q = as_finite_array(q, "q", last_dim=2)
-    l1, l2 = params.link_lengths
-    alpha, beta = q[..., 0], q[..., 1]
-    s1, c1 = np.sin(alpha), np.cos(alpha)
-    s12, c12 = np.sin(alpha + beta), np.cos(alpha + beta)
-    return np.stack([np.stack([-l1 * s1 - l2 * s12, -l2 * s12], axis=-1),
-                     np.stack([l1 * c1 + l2 * c12, l2 * c12], axis=-1)], axis=-2)
+    j11, j12, j21, j22 = tip_jacobian_entries(q[..., 0], q[..., 1], params.link_lengths)
+    return np.stack([np.stack([j11, j12], axis=-1), np.stack([j21, j22], axis=-1)], axis=-2)
 
 
 def inverse_kinematics(tip: np.ndarray, params: ScaraParams | None = None,

@@ -105,8 +105,8 @@ class ScaraParams:
     torque_limits: tuple[float, float] = (60.0, 25.0)
     joint_lower: tuple[float, float] = (math.radians(-132.0), math.radians(-141.0))
     joint_upper: tuple[float, float] = (math.radians(132.0), math.radians(141.0))
-    stop_stiffness: float = 2000.0
-    stop_damping: float = 3000.0
+    stop_stiffness: float = 2.0e4
+    stop_damping: float = 1.5e4
     encoder_counts_per_rev: int = 2**17
     backlash: float = 0.0
     gear_stiffness: float = 5000.0

@@ -1,0 +1,36 @@
+"""AI-MOLE core: autonomous iterative motion learning for MIMO plants (numpy/scipy only).
+
+Public API::
+
+    from aimole_core import AIMOLE, learn
+    learner = AIMOLE(reference, output_matrix, sample_time, input_limits=None, mode=None, seed=0)
+    u = learner.next_input()
+    learner.observe(u_applied, x_measured)
+
+Building blocks for benchmarks: :func:`autonomous_weights`, :func:`norm_optimal_step`,
+:class:`GaussianProcess`, :class:`GPDynamicsModel`, :func:`rollout_with_jacobian`.
+"""
+
+from .dynamics_model import GPDynamicsModel
+from .gaussian_process import GaussianProcess, Hyperparameters
+from .learner import AIMOLE, MODES, LearningResult, UpdateReport, learn, learning_update
+from .norm_optimal import autonomous_weights, norm_optimal_deltas, norm_optimal_step
+from .rollout import lifted_jacobian, rollout, rollout_with_jacobian
+
+__all__ = [
+    "AIMOLE",
+    "GPDynamicsModel",
+    "GaussianProcess",
+    "Hyperparameters",
+    "LearningResult",
+    "MODES",
+    "UpdateReport",
+    "autonomous_weights",
+    "learn",
+    "learning_update",
+    "lifted_jacobian",
+    "norm_optimal_deltas",
+    "norm_optimal_step",
+    "rollout",
+    "rollout_with_jacobian",
+]

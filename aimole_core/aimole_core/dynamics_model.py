@@ -1,0 +1,176 @@
+"""GP model of unknown discrete-time dynamics ``x(n+1) = f(x(n), u(n))``.
+
+One :class:`~aimole_core.gaussian_process.GaussianProcess` per state variable, all trained on the
+same regressors ``v_n = [x(n); u(n)]`` from the last trials. By default each GP learns the
+increment ``x(n+1)_m - x(n)_m`` (an equivalent choice that makes the prior mean "the state stays
+put" rather than "the state goes to zero"), so ``f(v) = x + g(v)`` and
+``df/dx = I + dg/dx``, ``df/du = dg/du``.
+
+All GPs share the training inputs, hence the input normalisation and the centres (training
+points or inducing inputs), which lets one vectorised call evaluate every GP's mean and
+Jacobian at a batch of points.
+"""
+
+from __future__ import annotations
+
+from typing import List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from .gaussian_process import GaussianProcess, se_mean_and_gradient
+
+
+class GPDynamicsModel:
+    """One GP per state variable; mean step, Jacobians and variance in original units.
+
+    Parameters
+    ----------
+    num_states : int
+        ``M``.
+    num_inputs : int
+        ``R``.
+    increments : bool
+        Learn ``x(n+1) - x(n)`` (default) instead of ``x(n+1)``.
+    max_hyper_points, max_centres, restarts : int
+        Passed to every :class:`GaussianProcess`.
+    seed : int
+        Base seed; state ``m`` uses ``seed + m``.
+    """
+
+    def __init__(
+        self,
+        num_states: int,
+        num_inputs: int,
+        *,
+        increments: bool = True,
+        max_hyper_points: int = 300,
+        max_centres: int = 400,
+        restarts: int = 1,
+        seed: int = 0,
+    ) -> None:
+        self.num_states = int(num_states)
+        self.num_inputs = int(num_inputs)
+        self.increments = bool(increments)
+        self.max_hyper_points = max_hyper_points
+        self.max_centres = max_centres
+        self.restarts = restarts
+        self.seed = int(seed)
+        self.gps: List[GaussianProcess] = []
+
+    @staticmethod
+    def training_data(
+        trials: Sequence[Tuple[np.ndarray, np.ndarray]], increments: bool
+    ) -> Tuple[np.ndarray, np.ndarray]:
+        """Stack regressors ``[x(n); u(n)]`` and targets of several trials.
+
+        Parameters
+        ----------
+        trials : sequence of (u, x)
+            ``u`` of shape ``(N, R)``, ``x`` of shape ``(N+1, M)``.
+        increments : bool
+            Targets ``x(n+1) - x(n)`` instead of ``x(n+1)``.
+
+        Returns
+        -------
+        regressors : ndarray, shape (sum N, M + R)
+        targets : ndarray, shape (sum N, M)
+        """
+        regressors = np.vstack([np.hstack([x[:-1], u]) for u, x in trials])
+        targets = np.vstack([x[1:] - x[:-1] if increments else x[1:] for u, x in trials])
+        return regressors, targets
+
+    def fit(
+        self,
+        trials: Sequence[Tuple[np.ndarray, np.ndarray]],
+        warm_starts: Optional[Sequence[np.ndarray]] = None,
+    ) -> "GPDynamicsModel":
+        """Train every state GP on the given trials.
+
+        Parameters
+        ----------
+        trials : sequence of (u, x)
+            Typically the last ``H = 3`` trials.
+        warm_starts : sequence of ndarray, optional
+            Per-state log-hyperparameters tried first (the previous fit's optimum).
+
+        Returns
+        -------
+        GPDynamicsModel
+            ``self``.
+        """
+        regressors, targets = self.training_data(trials, self.increments)
+        gps = []
+        for m in range(self.num_states):
+            gp = GaussianProcess(max_hyper_points=self.max_hyper_points, max_centres=self.max_centres,
+                                 restarts=self.restarts, seed=self.seed + m)
+            warm = None if warm_starts is None else warm_starts[m]
+            gps.append(gp.fit(regressors, targets[:, m], warm_start=warm))
+        self.gps = gps
+        first = gps[0]
+        # identical inputs give identical normalisation and centres: stack for vectorised steps
+        self.x_mean, self.x_std, self.centres = first.x_mean, first.x_std, first.centres
+        self.weights = np.stack([gp.weights for gp in gps], axis=1)
+        self.inv_sq_lengths = np.stack([gp.inv_sq_lengths for gp in gps])
+        self.signal_variances = np.array([gp.hyperparameters.signal_variance for gp in gps])
+        self.y_mean = np.array([gp.y_mean for gp in gps])
+        self.y_std = np.array([gp.y_std for gp in gps])
+        return self
+
+    @property
+    def log_hyperparameters(self) -> List[np.ndarray]:
+        """Fitted log-hyperparameters per state (usable as ``warm_starts``)."""
+        return [gp.hyperparameters.to_log() for gp in self.gps]
+
+    @property
+    def noise_variances(self) -> np.ndarray:
+        """Learned noise variance of each state's target, original units, shape ``(M,)``."""
+        return np.array([gp.hyperparameters.noise_variance * gp.y_std**2 for gp in self.gps])
+
+    def _require_fit(self) -> None:
+        if not self.gps:
+            raise ValueError("GPDynamicsModel is not fitted; call fit first")
+
+    def step(self, x: np.ndarray, u: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Mean next state and its Jacobians for a batch of (state, input) pairs.
+
+        Parameters
+        ----------
+        x : ndarray, shape (K, M)
+        u : ndarray, shape (K, R)
+
+        Returns
+        -------
+        x_next : ndarray, shape (K, M)
+        a : ndarray, shape (K, M, M)
+            ``d x_next / d x``.
+        b : ndarray, shape (K, M, R)
+            ``d x_next / d u``.
+        """
+        self._require_fit()
+        v = (np.hstack([x, u]) - self.x_mean) / self.x_std
+        mean_n, grad_n = se_mean_and_gradient(v, self.centres, self.weights, self.inv_sq_lengths,
+                                              self.signal_variances)
+        out = self.y_mean + self.y_std * mean_n
+        jac = grad_n * (self.y_std[None, :, None] / self.x_std[None, None, :])
+        a = jac[:, :, : self.num_states]
+        b = jac[:, :, self.num_states:]
+        if self.increments:
+            out = out + x
+            a = a + np.eye(self.num_states)[None]
+        return out, a, b
+
+    def latent_variance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Predictive variance of each state GP's latent function (no noise), original units.
+
+        Parameters
+        ----------
+        x : ndarray, shape (K, M)
+        u : ndarray, shape (K, R)
+
+        Returns
+        -------
+        ndarray, shape (K, M)
+        """
+        self._require_fit()
+        v = (np.hstack([x, u]) - self.x_mean) / self.x_std
+        return np.stack([gp.latent_variance_normalised(v) * gp.y_std**2 for gp in self.gps], axis=1)

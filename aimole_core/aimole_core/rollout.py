@@ -1,0 +1,157 @@
+"""Mean roll-out of a learned dynamics model and its lifted input-output Jacobian.
+
+Roll-out from the measured initial state ``x_0`` under ``u``::
+
+    x_hat(n+1) = f(x_hat(n), u(n)),   y_hat(n) = C x_hat(n+1),   n = 0 .. N-1
+
+Chain rule with ``A_n = df/dx`` and ``B_n = df/du`` at ``(x_hat(n), u(n))``::
+
+    d y_hat(n) / d u(k) = C A_n A_{n-1} .. A_{k+1} B_k   (k <= n),   0   (k > n)
+
+stacked time-major into the block lower-triangular ``P`` of shape ``(O N, R N)``: row
+``n O + o``, column ``k R + r``. The propagation keeps ``Phi_n = d x_hat(n+1) / d u(0..n)``
+and updates it as ``Phi_n = [A_n Phi_{n-1}, B_n]``, one matrix product per time step.
+
+Predictive uncertainty is propagated to first order along the mean roll-out::
+
+    Sigma(n+1) = A_n Sigma(n) A_n^T + diag(var_f(x_hat(n), u(n))),   Sigma(0) = 0
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, Tuple
+
+import numpy as np
+
+
+class SteppableModel(Protocol):
+    """What a roll-out needs from a dynamics model (see :class:`GPDynamicsModel`)."""
+
+    num_states: int
+
+    def step(self, x: np.ndarray, u: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Batch mean next state, ``df/dx`` and ``df/du``."""
+        ...
+
+    def latent_variance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Batch predictive variance of the next state."""
+        ...
+
+
+def rollout(
+    model: SteppableModel, x0: np.ndarray, inputs: np.ndarray
+) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean roll-outs of a batch of input trajectories from one initial state.
+
+    Parameters
+    ----------
+    model : SteppableModel
+    x0 : ndarray, shape (M,)
+        Measured initial state.
+    inputs : ndarray, shape (K, N, R)
+        ``K`` input trajectories.
+
+    Returns
+    -------
+    states : ndarray, shape (K, N+1, M)
+        ``states[:, 0] = x0``.
+    a : ndarray, shape (K, N, M, M)
+        ``A_n`` along each roll-out.
+    b : ndarray, shape (K, N, M, R)
+        ``B_n`` along each roll-out.
+    """
+    count, num_samples, num_inputs = inputs.shape
+    m = x0.shape[0]
+    states = np.empty((count, num_samples + 1, m))
+    a = np.empty((count, num_samples, m, m))
+    b = np.empty((count, num_samples, m, num_inputs))
+    states[:, 0] = x0
+    for n in range(num_samples):  # sequential in time by nature; batched over trajectories
+        states[:, n + 1], a[:, n], b[:, n] = model.step(states[:, n], inputs[:, n])
+    return states, a, b
+
+
+def lifted_jacobian(a: np.ndarray, b: np.ndarray, output_matrix: np.ndarray) -> np.ndarray:
+    """Lifted Jacobian ``P = d y_hat / d u`` from the per-step Jacobians.
+
+    Parameters
+    ----------
+    a : ndarray, shape (N, M, M)
+    b : ndarray, shape (N, M, R)
+    output_matrix : ndarray, shape (O, M)
+
+    Returns
+    -------
+    ndarray, shape (O N, R N)
+        Block lower-triangular, time-major.
+    """
+    num_samples, m, num_inputs = b.shape
+    num_outputs = output_matrix.shape[0]
+    p = np.zeros((num_outputs * num_samples, num_inputs * num_samples))
+    phi = np.zeros((m, num_inputs * num_samples))
+    for n in range(num_samples):
+        width = num_inputs * n
+        phi[:, :width] = a[n] @ phi[:, :width]
+        phi[:, width:width + num_inputs] = b[n]
+        p[num_outputs * n:num_outputs * (n + 1), :width + num_inputs] = output_matrix @ phi[:, :width + num_inputs]
+    return p
+
+
+def rollout_with_jacobian(
+    model: SteppableModel, x0: np.ndarray, inputs: np.ndarray, output_matrix: np.ndarray
+) -> Tuple[np.ndarray, np.ndarray]:
+    """Predicted output and lifted Jacobian for one input trajectory.
+
+    Parameters
+    ----------
+    model : SteppableModel
+    x0 : ndarray, shape (M,)
+    inputs : ndarray, shape (N, R)
+    output_matrix : ndarray, shape (O, M)
+
+    Returns
+    -------
+    y_hat : ndarray, shape (N, O)
+        ``y_hat(n) = C x_hat(n+1)``.
+    p : ndarray, shape (O N, R N)
+    """
+    states, a, b = rollout(model, x0, inputs[None])
+    return states[0, 1:] @ output_matrix.T, lifted_jacobian(a[0], b[0], output_matrix)
+
+
+def output_variance(
+    model: SteppableModel,
+    states: np.ndarray,
+    inputs: np.ndarray,
+    a: np.ndarray,
+    output_matrix: np.ndarray,
+) -> np.ndarray:
+    """First-order propagated predictive variance of the outputs along mean roll-outs.
+
+    Parameters
+    ----------
+    model : SteppableModel
+    states : ndarray, shape (K, N+1, M)
+        Mean roll-outs from :func:`rollout`.
+    inputs : ndarray, shape (K, N, R)
+    a : ndarray, shape (K, N, M, M)
+        ``A_n`` from :func:`rollout`.
+    output_matrix : ndarray, shape (O, M)
+
+    Returns
+    -------
+    ndarray, shape (K, N, O)
+        Diagonal of ``C Sigma(n+1) C^T``.
+    """
+    count, num_samples, num_inputs = inputs.shape
+    m = states.shape[2]
+    step_var = model.latent_variance(
+        states[:, :-1].reshape(-1, m), inputs.reshape(-1, num_inputs)
+    ).reshape(count, num_samples, m)
+    sigma = np.zeros((count, m, m))
+    out = np.empty((count, num_samples, output_matrix.shape[0]))
+    for n in range(num_samples):
+        sigma = a[:, n] @ sigma @ np.swapaxes(a[:, n], 1, 2)
+        sigma[:, np.arange(m), np.arange(m)] += step_var[:, n]
+        out[:, n] = np.einsum("om,kmp,op->ko", output_matrix, sigma, output_matrix)
+    return out

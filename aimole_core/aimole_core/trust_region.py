@@ -1,0 +1,121 @@
+"""Improved mode: the step length chosen each trial from the GP model's prediction and uncertainty.
+
+The damped norm-optimal steps ``delta(lambda) = (P^T W P + lambda S)^-1 P^T W e`` trace the exact
+trust-region path of the local quadratic model (each ``lambda`` is the solution for one trust
+radius in the ``S``-norm); ``lambda = 1`` is the paper's step. Rather than fixing ``lambda``, the
+learner picks, among a fixed logarithmic grid :data:`DAMPINGS` that contains 1, the step with
+the smallest *expected* weighted error of the next trial under the GP model::
+
+    J(lambda) = sum_n sum_o w_bar_o ( (r - y_pred(lambda))_no^2 + var_no(lambda) )
+    y_pred(lambda) = y_j + y_hat(u_j + delta(lambda)) - y_hat(u_j)
+
+``y_hat`` is the nonlinear GP-mean roll-out (not the linearisation), so curvature the model knows
+of is accounted for, and ``var`` is the first-order propagated predictive variance of the
+outputs along that roll-out, which grows where the step leaves the data the GPs were trained on.
+Small first excitations thus give short steps where the model is unsure and long ones where
+it is confident, without a tuning parameter: the grid only discretises the search, and its
+ends (``1e-3``, ``1e2``) lie beyond the useful range of the autonomous weights, for which
+``lambda = 1`` already halves the dominant error component per trial. Zero (stay put) is not a
+candidate: repeating a trial teaches the model nothing new.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Tuple
+
+import numpy as np
+
+from .norm_optimal import norm_optimal_deltas
+from .rollout import SteppableModel, output_variance, rollout
+
+#: Candidate dampings: half-decades from 1e-3 to 1e2 (1 = paper step included).
+DAMPINGS = 10.0 ** np.arange(-3.0, 2.01, 0.5)
+
+
+def expected_costs(
+    model: SteppableModel,
+    x0: np.ndarray,
+    u: np.ndarray,
+    measured_output: np.ndarray,
+    predicted_output: np.ndarray,
+    reference: np.ndarray,
+    output_matrix: np.ndarray,
+    w_bar: np.ndarray,
+    deltas: np.ndarray,
+    input_limits: Optional[Tuple[np.ndarray, np.ndarray]],
+) -> Tuple[np.ndarray, np.ndarray]:
+    """Expected weighted squared error of the next trial for each candidate step.
+
+    Parameters
+    ----------
+    model : SteppableModel
+    x0 : ndarray, shape (M,)
+    u : ndarray, shape (N, R)
+        Applied input of the current trial.
+    measured_output : ndarray, shape (N, O)
+        ``y_j``.
+    predicted_output : ndarray, shape (N, O)
+        GP roll-out ``y_hat(u_j)``.
+    reference : ndarray, shape (N, O)
+    output_matrix : ndarray, shape (O, M)
+    w_bar : ndarray, shape (O,)
+    deltas : ndarray, shape (K, N, R)
+        Candidate steps.
+    input_limits : (low, high) or None
+        Candidates are judged at their projection into the limits (the bounded step that is
+        finally applied is close to it).
+
+    Returns
+    -------
+    costs : ndarray, shape (K,)
+    mean_part : ndarray, shape (K,)
+        The squared-error part alone (without variance), for diagnostics.
+    """
+    candidates = u[None] + deltas
+    if input_limits is not None:
+        candidates = np.clip(candidates, input_limits[0], input_limits[1])
+    states, a, _ = rollout(model, x0, candidates)
+    outputs = states[:, 1:] @ output_matrix.T
+    predicted_next = measured_output[None] + outputs - predicted_output[None]
+    mean_part = ((reference[None] - predicted_next) ** 2 * w_bar).sum((1, 2))
+    var = output_variance(model, states, candidates, a, output_matrix)
+    return mean_part + (var * w_bar).sum((1, 2)), mean_part
+
+
+def trust_region_damping(
+    model: SteppableModel,
+    x0: np.ndarray,
+    u: np.ndarray,
+    measured_output: np.ndarray,
+    predicted_output: np.ndarray,
+    reference: np.ndarray,
+    output_matrix: np.ndarray,
+    p: np.ndarray,
+    w_bar: np.ndarray,
+    s_bar: np.ndarray,
+    input_limits: Optional[Tuple[np.ndarray, np.ndarray]],
+) -> Tuple[float, np.ndarray, np.ndarray]:
+    """Damping with the smallest expected next-trial error, and its unconstrained step.
+
+    Parameters
+    ----------
+    model, x0, u, measured_output, predicted_output, reference, output_matrix, input_limits
+        See :func:`expected_costs`.
+    p : ndarray, shape (O N, R N)
+        Lifted Jacobian at ``u``.
+    w_bar, s_bar : ndarray
+        Autonomous weights.
+
+    Returns
+    -------
+    damping : float
+    delta : ndarray, shape (N, R)
+        Unconstrained step for that damping.
+    costs : ndarray, shape (len(DAMPINGS),)
+    """
+    error = reference - measured_output
+    deltas = norm_optimal_deltas(p, error, w_bar, s_bar, DAMPINGS)
+    costs, _ = expected_costs(model, x0, u, measured_output, predicted_output, reference,
+                              output_matrix, w_bar, deltas, input_limits)
+    best = int(np.argmin(costs))
+    return float(DAMPINGS[best]), deltas[best], costs

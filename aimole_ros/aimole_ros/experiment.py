@@ -1,0 +1,317 @@
+"""``aimole experiment``: the whole learning experiment through ROS 2, in one command.
+
+It starts the simulator, the learner, the trial manager and the recorder as separate processes
+(as the launch file ``aimole.launch.py`` does on a robot controller, with the same parameter
+file ``config/aimole.yaml``), shows the learner's progress live, stops every process it started
+(also on Ctrl-C or a failure) and writes the run folder::
+
+    <output>/bag/          rosbag2 bag (metadata.yaml + .mcap) of every topic
+    <output>/summary.json  per reference: normalized_errors, tip_rms_mm, tip_max_mm, mode
+    <output>/report.md     the learning table and plots
+    <output>/*.png         learning curve, joint tracking, tip path, tip error
+    <output>/logs/         one log file per process
+
+The exit code is 0 when every trial ran, and non-zero when a node failed or a trial aborted.
+
+DDS stays on this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID``
+of its own are set unless the user has set them (a real rig sets its own).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import IO, Sequence
+
+import rclpy
+from aimole_msgs.msg import LearningProgress, TrialResult
+from rclpy.executors import SingleThreadedExecutor
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+
+from aimole_ros import topics
+from aimole_ros.conversions import PHASE_CODES
+
+#: The processes of an experiment, in start order: (name, module run with ``python -m``).
+NODES: tuple[tuple[str, str], ...] = (
+    ("recorder", "aimole_ros.recorder_node"),
+    ("scara_sim", "sim_scara.scara_sim_node"),
+    ("learner", "aimole_ros.learner_node"),
+    ("trial_manager", "aimole_ros.trial_manager_node"),
+)
+#: Stop order: the trial manager first (it commands zero torque), the recorder last but one so
+#: that it still sees that command, the simulator last.
+STOP_ORDER = ("trial_manager", "learner", "recorder", "scara_sim")
+
+_PHASE_NAMES = {code: name for name, code in PHASE_CODES.items()}
+# How long a process may take to exit after SIGINT before it gets SIGTERM, then SIGKILL [s].
+_STOP_GRACE_S = 10.0
+
+
+def default_parameter_file() -> Path:
+    """The package's ``config/aimole.yaml`` (installed share directory, else the source tree)."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        installed = Path(get_package_share_directory("aimole_ros")) / "config" / "aimole.yaml"
+        if installed.is_file():
+            return installed
+    except (ImportError, PackageNotFoundError, KeyError, ValueError):
+        pass
+    return Path(__file__).resolve().parents[1] / "config" / "aimole.yaml"
+
+
+def experiment_environment(base: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment for the node processes: loopback DDS, an own domain, the packages on the path.
+
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` and ``ROS_DOMAIN_ID`` are only set when absent, so a
+    user's (or a test session's) choice wins.
+    """
+    env = dict(os.environ if base is None else base)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))  # above the usual test range
+    roots = []
+    for package in ("aimole_ros", "sim_scara", "aimole_core"):
+        module = sys.modules.get(package) or __import__(package)
+        roots.append(str(Path(module.__file__).resolve().parents[1]))
+    existing = env.get("PYTHONPATH", "")
+    env["PYTHONPATH"] = os.pathsep.join(roots + ([existing] if existing else []))
+    env.setdefault("MPLBACKEND", "Agg")
+    env["PYTHONUNBUFFERED"] = "1"  # logs reach the files as they happen
+    return env
+
+
+@dataclass
+class ExperimentSettings:
+    """What ``aimole experiment`` runs (see ``--help`` for each field)."""
+
+    references: list[str]
+    trials: int = 15
+    duration: float = 0.0
+    timing: str = "lockstep"
+    seed: int = 0
+    mode: str = ""
+    output: Path = field(default_factory=lambda: Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"))
+    parameter_file: Path = field(default_factory=default_parameter_file)
+
+    def node_arguments(self, name: str, bag_dir: Path) -> list[str]:
+        """``--ros-args`` of one node: the parameter file, then this run's overrides."""
+        overrides: dict[str, str] = {}
+        if name == "learner":
+            overrides = {"seed": str(self.seed), "mode": self.mode or "''",
+                         "trials_per_reference": str(self.trials)}
+        elif name == "trial_manager":
+            overrides = {"trials_per_reference": str(self.trials), "duration": repr(float(self.duration)),
+                         "timing": self.timing, "recorder_node": "recorder"}
+            if self.references:
+                overrides["references"] = "[" + ",".join(self.references) + "]"
+        elif name == "recorder":
+            overrides = {"bag_dir": str(bag_dir)}
+        elif name == "scara_sim":
+            overrides = {"mode": self.timing}
+        arguments = ["--ros-args", "--params-file", str(self.parameter_file)]
+        for key, value in overrides.items():
+            arguments += ["-p", f"{key}:={value}"]
+        return arguments
+
+
+class NodeProcesses:
+    """The node processes of one experiment; stops them all, in order, whatever happens."""
+
+    def __init__(self, log_dir: Path, env: dict[str, str]) -> None:
+        self._log_dir = log_dir
+        self._env = env
+        self.processes: dict[str, subprocess.Popen] = {}
+        self._logs: dict[str, IO[bytes]] = {}
+
+    def start(self, name: str, module: str, arguments: Sequence[str]) -> None:
+        """Start ``python -m module arguments`` in its own session, logging to ``<name>.log``."""
+        log = open(self._log_dir / f"{name}.log", "wb")
+        self._logs[name] = log
+        self.processes[name] = subprocess.Popen(
+            [sys.executable, "-m", module, *arguments],
+            env=self._env,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,  # Ctrl-C reaches us only; we stop the nodes in order
+        )
+
+    def failed(self, finished_ok: Sequence[str] = ()) -> tuple[str, int] | None:
+        """(name, exit code) of a process that has exited, unless it is in ``finished_ok``
+        with exit code 0; None while everything runs."""
+        for name, process in self.processes.items():
+            code = process.poll()
+            if code is not None and not (name in finished_ok and code == 0):
+                return name, code
+        return None
+
+    def stop(self, order: Sequence[str]) -> None:
+        """SIGINT each process in ``order``, escalating to SIGTERM and SIGKILL if it lingers."""
+        for name in order:
+            process = self.processes.get(name)
+            if process is None or process.poll() is not None:
+                continue
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+                process.send_signal(sig)
+                try:
+                    process.wait(timeout=_STOP_GRACE_S)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
+        for log in self._logs.values():
+            log.close()
+
+    def log_tail(self, name: str, lines: int = 15) -> str:
+        """The last lines of a process's log."""
+        path = self._log_dir / f"{name}.log"
+        text = path.read_text(errors="replace") if path.exists() else ""
+        return "\n".join(text.splitlines()[-lines:])
+
+
+class ProgressTable:
+    """Live table of the learner's progress, one row per trial."""
+
+    def __init__(self) -> None:
+        self.rows: list[LearningProgress] = []
+        self.aborts: list[TrialResult] = []
+
+    def on_progress(self, msg: LearningProgress) -> None:
+        self.rows.append(msg)
+
+    def on_result(self, msg: TrialResult) -> None:
+        if msg.aborted:
+            self.aborts.append(msg)
+
+    def render(self) -> Table:
+        table = Table(title="AI-MOLE experiment")
+        for column in ("reference", "trial", "eps", "tip RMS [mm]", "tip max [mm]", "learner [s]", "phase"):
+            table.add_column(column, justify="left" if column == "reference" else "right")
+        for row in self.rows:
+            table.add_row(
+                row.reference_name, str(row.trial_index + 1), f"{row.normalized_error:.4f}",
+                f"{row.tip_rms_mm:.3f}", f"{row.tip_max_mm:.3f}", f"{row.compute_time:.2f}",
+                _PHASE_NAMES.get(row.phase, "?"),
+            )
+        for msg in self.aborts:
+            table.add_row(msg.reference_name, str(msg.trial_index + 1), "[red]ABORTED", "", "", "", msg.abort_reason[:60])
+        return table
+
+
+def run_experiment(settings: ExperimentSettings, console: Console | None = None) -> int:
+    """Run the experiment; return the process exit code (0 when every trial ran).
+
+    Parameters
+    ----------
+    settings : ExperimentSettings
+    console : rich.console.Console, optional
+        Where the live table goes (default: standard output).
+    """
+    console = console or Console()
+    run_dir = settings.output
+    bag_dir = run_dir / "bag"
+    log_dir = run_dir / "logs"
+    if bag_dir.exists():
+        raise ValueError(f"{bag_dir} exists already: choose a new --output folder")
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env = experiment_environment()
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+    os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]  # our own progress node joins the same domain
+    started = time.monotonic()
+    nodes = NodeProcesses(log_dir, env)
+    progress = ProgressTable()
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context)
+    watcher = rclpy.create_node("aimole_experiment", context=context)
+    watcher.create_subscription(LearningProgress, topics.PROGRESS, progress.on_progress, topics.PROGRESS_QOS)
+    watcher.create_subscription(TrialResult, topics.TRIAL_RESULT, progress.on_result, topics.RESULT_QOS)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(watcher)
+    failure: tuple[str, int] | None = None
+    try:
+        for name, module in NODES:
+            nodes.start(name, module, settings.node_arguments(name, bag_dir))
+        with Live(progress.render(), console=console, refresh_per_second=4, transient=False) as live:
+            shown = 0
+            while True:
+                executor.spin_once(timeout_sec=0.1)
+                if len(progress.rows) + len(progress.aborts) != shown:
+                    shown = len(progress.rows) + len(progress.aborts)
+                    live.update(progress.render())
+                failure = nodes.failed(finished_ok=("trial_manager",))
+                if failure is not None or nodes.processes["trial_manager"].poll() == 0:
+                    break
+            executor.spin_once(timeout_sec=0.5)  # the last progress message
+            live.update(progress.render())
+    except KeyboardInterrupt:
+        console.print("[yellow]interrupted: stopping the nodes")
+        failure = ("user", 130)
+    finally:
+        nodes.stop(STOP_ORDER)
+        executor.shutdown()
+        watcher.destroy_node()
+        rclpy.try_shutdown(context=context)
+    wall_time = time.monotonic() - started
+    if failure is not None:
+        name, code = failure
+        console.print(f"[red]{name} failed (exit code {code}) after {wall_time:.1f} s")
+        if name in nodes.processes:
+            console.print(nodes.log_tail(name), markup=False, highlight=False)
+    if bag_dir.exists():
+        from aimole_ros.report import write_run_report
+
+        try:
+            write_run_report(bag_dir, run_dir)
+        except (ValueError, OSError) as error:
+            console.print(f"[red]could not write the report: {error}")
+            failure = failure or ("report", 1)
+    console.print(f"run folder: {run_dir.resolve()}  (wall time {wall_time:.1f} s)")
+    return 0 if failure is None else (failure[1] or 1)
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``experiment`` subcommand on an ``aimole`` argument parser."""
+    parser = subparsers.add_parser(
+        "experiment",
+        help="run the learning experiment through ROS 2 and write a run folder",
+        description=__doc__.split("\n\n")[1],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--references", nargs="+", default=[], metavar="NAME",
+                        help="reference motions to learn (default: all)")
+    parser.add_argument("--trials", type=int, default=15, help="trials per reference, probes included")
+    parser.add_argument("--duration", type=float, default=0.0,
+                        help="trial length in seconds (0: each motion's own length)")
+    parser.add_argument("--mode", default="",
+                        help="learner mode, e.g. 'paper' (empty: the library's best-measured default)")
+    parser.add_argument("--timing", choices=("lockstep", "realtime"), default="lockstep",
+                        help="lockstep (simulator steps on each command: deterministic, fast) or "
+                             "realtime (sample-rate streaming, as on hardware)")
+    parser.add_argument("--seed", type=int, default=0, help="learner seed")
+    parser.add_argument("--output", type=Path, default=None,
+                        help="run folder (default: runs/<timestamp>)")
+    parser.set_defaults(func=_run_from_arguments)
+    return parser
+
+
+def _run_from_arguments(arguments: argparse.Namespace) -> int:
+    if arguments.trials < 1:
+        raise SystemExit("aimole experiment: --trials must be at least 1")
+    settings = ExperimentSettings(
+        references=list(arguments.references),
+        trials=arguments.trials,
+        duration=arguments.duration,
+        timing=arguments.timing,
+        seed=arguments.seed,
+        mode=arguments.mode,
+    )
+    if arguments.output is not None:
+        settings.output = arguments.output
+    return run_experiment(settings)

@@ -1,0 +1,41 @@
+# Parameters of the AI-MOLE nodes, for `ros2 launch aimole_ros aimole.launch.py` on a robot
+# controller and for `aimole experiment` (which overrides the run-specific ones on its command
+# line). Angles in rad, torques in N m, times in s. Values of the simulated arm
+# (sim_scara.ScaraParams): change them to the datasheet of the real arm.
+
+learner:
+  ros__parameters:
+    joint_names: [joint1, joint2]
+    mode: ""                       # "" = the library's best-measured mode; "paper" = literal method
+    seed: 0
+    torque_limits: [60.0, 25.0]    # the learner never asks for more (motor limits)
+    link_lengths: [0.225, 0.175]   # needle-tip error by forward kinematics
+    trials_per_reference: 15
+
+trial_manager:
+  ros__parameters:
+    references: [workspace_sweep, reach_and_inject, fast_small_circles]
+    trials_per_reference: 15
+    duration: 0.0                  # 0 = each motion's own length (3 s)
+    sample_time: 0.01
+    timing: lockstep               # lockstep with the simulator; realtime on hardware
+    joint_names: [joint1, joint2]
+    torque_limits: [60.0, 25.0]
+    joint_lower_limits: [-2.2166, -2.3736]   # 5 degrees inside the end stops
+    joint_upper_limits: [2.2166, 2.3736]
+    tracking_error_margin: 0.5     # abort when a joint is this much further off than the motion spans
+    robot_timeout: 2.0
+    learner_timeout: 120.0
+    startup_timeout: 30.0
+    reset_service: /scara/reset    # a homing service on a real arm
+    recorder_node: ""              # node that must record before the first trial (launch/CLI set it)
+
+recorder:
+  ros__parameters:
+    flush_period: 1.0
+
+scara_sim:
+  ros__parameters:
+    sample_time: 0.01              # must equal the trial manager's
+    mode: lockstep                 # the trial manager's timing
+    seed: 0

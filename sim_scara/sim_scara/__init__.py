@@ -1,0 +1,32 @@
+"""Simulated two-joint SCARA arm for AI-MOLE: dynamics, kinematics, reference motions, ROS node.
+
+The pure part (everything importable from here) needs only numpy; the ROS node lives in
+:mod:`sim_scara.scara_sim_node` and is imported only when run.
+"""
+
+from .arm import OUTPUT_MATRIX, ScaraArm
+from .dynamics import ArmDynamics, inverse_dynamics, kinetic_energy
+from .kinematics import forward_kinematics, inverse_kinematics, tip_jacobian, workspace_radius
+from .measurement import DEFAULT_ANGLE_NOISE
+from .params import HOME_POSE, JOINT_NAMES, STATE_NAMES, ScaraParams
+from .references import REFERENCE_NAMES, reference_motions, reference_torques
+
+__all__ = [
+    "ArmDynamics",
+    "DEFAULT_ANGLE_NOISE",
+    "HOME_POSE",
+    "JOINT_NAMES",
+    "OUTPUT_MATRIX",
+    "REFERENCE_NAMES",
+    "STATE_NAMES",
+    "ScaraArm",
+    "ScaraParams",
+    "forward_kinematics",
+    "inverse_dynamics",
+    "inverse_kinematics",
+    "kinetic_energy",
+    "reference_motions",
+    "reference_torques",
+    "tip_jacobian",
+    "workspace_radius",
+]

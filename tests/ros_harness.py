@@ -1,0 +1,123 @@
+"""Test harness for the ROS 2 nodes: real node processes and a probe node on loopback DDS.
+
+The session's ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` come from
+``tests/conftest.py``; every process started here inherits them. Everything is bounded: every
+wait has a timeout and every process is stopped when its context manager exits.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from aimole_ros.experiment import experiment_environment
+
+PARAMETER_FILE = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
+
+
+class NodeProcesses:
+    """Node processes started with ``python -m module --ros-args ...``; stopped on exit."""
+
+    def __init__(self, log_dir: Path) -> None:
+        self.log_dir = log_dir
+        self.processes: dict[str, subprocess.Popen] = {}
+        self._env = experiment_environment()
+
+    def start(self, name: str, module: str, **parameters: Any) -> subprocess.Popen:
+        """Start a node with the project's parameter file and ``-p name:=value`` overrides."""
+        arguments = ["--ros-args", "--params-file", str(PARAMETER_FILE)]
+        for key, value in parameters.items():
+            if isinstance(value, (list, tuple)):
+                value = "[" + ",".join(str(v) for v in value) + "]"
+            arguments += ["-p", f"{key}:={value}"]
+        log = open(self.log_dir / f"{name}.log", "wb")
+        process = subprocess.Popen(
+            [sys.executable, "-m", module, *arguments], env=self._env, stdout=log, stderr=subprocess.STDOUT
+        )
+        log.close()
+        self.processes[name] = process
+        return process
+
+    def log(self, name: str) -> str:
+        """Everything a node has logged so far."""
+        return (self.log_dir / f"{name}.log").read_text(errors="replace")
+
+    def wait(self, name: str, timeout: float) -> int:
+        """Exit code of a node that is expected to finish within ``timeout`` seconds."""
+        return self.processes[name].wait(timeout=timeout)
+
+    def __enter__(self) -> "NodeProcesses":
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        for process in self.processes.values():
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        for process in self.processes.values():
+            try:
+                process.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait(timeout=5.0)
+
+
+class Probe:
+    """A test-side node in its own rclpy context: publishes, records and waits."""
+
+    def __init__(self, name: str = "probe") -> None:
+        self.context = rclpy.Context()
+        rclpy.init(args=[], context=self.context)
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.received: dict[str, list] = {}
+
+    def publisher(self, msg_type: type, topic: str, qos) -> Any:
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def record(self, msg_type: type, topic: str, qos) -> list:
+        """Subscribe and keep every message of ``topic`` in ``received[topic]``."""
+        messages = self.received.setdefault(topic, [])
+        self.node.create_subscription(msg_type, topic, messages.append, qos)
+        return messages
+
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        """Process callbacks until ``done()`` or the timeout; return ``done()``."""
+        deadline = time.monotonic() + timeout
+        while not done() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+        return done()
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self) -> "Probe":
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+
+def wait_for_subscriber(probe: Probe, publisher: Any, timeout: float = 20.0) -> None:
+    """Block until ``publisher`` is matched (discovery loses messages sent before)."""
+    assert probe.spin_until(lambda: publisher.get_subscription_count() > 0, timeout), (
+        f"nobody subscribed to {publisher.topic_name} within {timeout} s"
+    )
+
+
+def assert_array_equal(actual: np.ndarray, expected: np.ndarray) -> None:
+    """Exact equality with a readable failure."""
+    np.testing.assert_array_equal(np.asarray(actual), np.asarray(expected))
