@@ -44,14 +44,17 @@ def normalized_errors(run: Run, reference: np.ndarray) -> np.ndarray:
 
 
 def true_model_ilc(arm, reference: np.ndarray, trials: int,
-                   input_limits: tuple[np.ndarray, np.ndarray] | None = None) -> Run:
+                   input_limits: tuple[np.ndarray, np.ndarray] | None = None,
+                   initial_input: np.ndarray | None = None) -> Run:
     """Norm-optimal ILC with the true lifted Jacobian of the noise-free plant at each ``u_j``.
 
-    Starts from zero torque (the rest trial), then ``u_{j+1} = u_j + L_j e_j`` with
-    ``P_j = arm.true_jacobian(u_j)`` and the autonomous weights of DESIGN.md.
+    Starts from ``initial_input`` (zero torque if omitted), then ``u_{j+1} = u_j + L_j e_j``
+    with ``P_j = arm.true_jacobian(u_j)`` and the autonomous weights of DESIGN.md. At rest the
+    linearisation sees static friction as a near-zero gain, so a start with some motion (such as
+    AI-MOLE's first probe) is the fair comparison.
     """
     num_samples, num_outputs = reference.shape
-    u = np.zeros((num_samples, num_outputs))
+    u = np.zeros((num_samples, num_outputs)) if initial_input is None else np.array(initial_input)
     run = Run()
     for _ in range(trials):
         y = run.add(u, arm.run_trial(u), arm.output_matrix)

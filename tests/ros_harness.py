@@ -7,44 +7,34 @@ wait has a timeout and every process is stopped when its context manager exits.
 
 from __future__ import annotations
 
-import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
-from aimole_ros.experiment import experiment_environment
+from aimole_ros import experiment
 
 PARAMETER_FILE = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
 
 
-class NodeProcesses:
-    """Node processes started with ``python -m module --ros-args ...``; stopped on exit."""
+class NodeProcesses(experiment.NodeProcesses):
+    """Node processes started as ``aimole experiment`` starts them; stopped on exit."""
 
     def __init__(self, log_dir: Path) -> None:
-        self.log_dir = log_dir
-        self.processes: dict[str, subprocess.Popen] = {}
-        self._env = experiment_environment()
+        super().__init__(log_dir, experiment.experiment_environment())
 
-    def start(self, name: str, module: str, **parameters: Any) -> subprocess.Popen:
+    def start_node(self, name: str, module: str, **parameters: Any) -> subprocess.Popen:
         """Start a node with the project's parameter file and ``-p name:=value`` overrides."""
         arguments = ["--ros-args", "--params-file", str(PARAMETER_FILE)]
         for key, value in parameters.items():
             if isinstance(value, (list, tuple)):
                 value = "[" + ",".join(str(v) for v in value) + "]"
             arguments += ["-p", f"{key}:={value}"]
-        log = open(self.log_dir / f"{name}.log", "wb")
-        process = subprocess.Popen(
-            [sys.executable, "-m", module, *arguments], env=self._env, stdout=log, stderr=subprocess.STDOUT
-        )
-        log.close()
-        self.processes[name] = process
-        return process
+        self.start(name, module, arguments)
+        return self.processes[name]
 
     def log(self, name: str) -> str:
         """Everything a node has logged so far."""
@@ -58,15 +48,7 @@ class NodeProcesses:
         return self
 
     def __exit__(self, *exc_info: object) -> None:
-        for process in self.processes.values():
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-        for process in self.processes.values():
-            try:
-                process.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait(timeout=5.0)
+        self.stop(list(self.processes))
 
 
 class Probe:
@@ -116,8 +98,3 @@ def wait_for_subscriber(probe: Probe, publisher: Any, timeout: float = 20.0) -> 
     assert probe.spin_until(lambda: publisher.get_subscription_count() > 0, timeout), (
         f"nobody subscribed to {publisher.topic_name} within {timeout} s"
     )
-
-
-def assert_array_equal(actual: np.ndarray, expected: np.ndarray) -> None:
-    """Exact equality with a readable failure."""
-    np.testing.assert_array_equal(np.asarray(actual), np.asarray(expected))

@@ -58,7 +58,7 @@ def _trial(reference: Reference, index: int, inputs: np.ndarray) -> TrialData:
 
 def test_learner_node_answers_like_aimole_offline(tmp_path):
     with NodeProcesses(tmp_path) as nodes, Probe() as probe:
-        nodes.start("learner", "aimole_ros.learner_node", seed=3)
+        nodes.start_node("learner", "aimole_ros.learner_node", seed=3)
         inputs = probe.record(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_QOS)
         progress = probe.record(LearningProgress, topics.PROGRESS, topics.PROGRESS_QOS)
         configs = probe.record(String, topics.LEARNER_CONFIG, topics.LATCHED_QOS)
@@ -114,13 +114,13 @@ def test_learner_node_answers_like_aimole_offline(tmp_path):
 def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", **manager_parameters):
     """Sim + trial manager, the probe playing the learner; returns (exit code, probe records, log)."""
     with NodeProcesses(tmp_path) as nodes, Probe("fake_learner") as probe:
-        nodes.start("scara_sim", "sim_scara.scara_sim_node", noise_std=0.0, mode=timing)
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node", noise_std=0.0, mode=timing)
         references = probe.record(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
         results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
         commands = probe.record(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
         input_pub = probe.publisher(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_QOS)
         progress_pub = probe.publisher(LearningProgress, topics.PROGRESS, topics.PROGRESS_QOS)
-        nodes.start(
+        nodes.start_node(
             "trial_manager", "aimole_ros.trial_manager_node", references=["workspace_sweep"],
             trials_per_reference=trials, duration=DURATION, timing=timing, **manager_parameters,
         )

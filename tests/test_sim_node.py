@@ -172,6 +172,20 @@ def test_realtime_holds_the_command_and_drops_to_zero_when_commands_stop(context
         rig.close()
 
 
+def test_physical_parameters_come_from_ros_parameters(context) -> None:
+    node = ScaraSimNode(context=context, parameter_overrides=[
+        Parameter("payload_mass", value=0.8), Parameter("torque_limits", value=[30.0, 10.0]),
+        Parameter("elastic_payload", value=True), Parameter("noise_std", value=0),
+        Parameter("sample_time", value=0.005)])
+    try:
+        params = node.arm.params
+        assert params.payload_mass == 0.8 and params.torque_limits == (30.0, 10.0)
+        assert params.elastic_payload and node.arm.sample_time == 0.005
+        np.testing.assert_array_equal(node.arm.noise_std, np.zeros(4))
+    finally:
+        node.destroy_node()
+
+
 def test_invalid_mode_parameter_is_rejected(context) -> None:
     with pytest.raises(ValueError, match="mode"):
         ScaraSimNode(context=context, parameter_overrides=[Parameter("mode", value="turbo")])

@@ -31,15 +31,16 @@ from dataclasses import dataclass
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
-from scipy.linalg import cho_solve, cholesky, solve_triangular
+from scipy.linalg import cho_solve, cholesky, lapack, solve_triangular
 from scipy.optimize import minimize
+from scipy.spatial.distance import cdist
 
 from .validation import as_finite_array
 
 #: Bounds of the hyperparameters in normalised units: length scales, signal and noise variance.
 DEFAULT_LENGTH_SCALE_BOUNDS = (1e-2, 1e3)
 DEFAULT_SIGNAL_VARIANCE_BOUNDS = (1e-4, 1e6)
-DEFAULT_NOISE_VARIANCE_BOUNDS = (1e-8, 1e1)
+DEFAULT_NOISE_VARIANCE_BOUNDS = (1e-6, 1e1)
 
 
 @dataclass(frozen=True)
@@ -91,11 +92,8 @@ def se_kernel(
     ndarray, shape (n, m)
     """
     scale = np.sqrt(inv_sq_lengths)
-    a_s = a * scale
-    b_s = b * scale
-    sq = (a_s * a_s).sum(1)[:, None] + (b_s * b_s).sum(1)[None, :] - 2.0 * (a_s @ b_s.T)
-    np.maximum(sq, 0.0, out=sq)
-    return signal_variance * np.exp(-0.5 * sq)
+    # direct differences (cdist), not |a|^2 + |b|^2 - 2ab: that cancels for short length scales
+    return signal_variance * np.exp(-0.5 * cdist(a * scale, b * scale, "sqeuclidean"))
 
 
 def cholesky_with_jitter(matrix: np.ndarray) -> Tuple[np.ndarray, float]:
@@ -167,7 +165,10 @@ def log_marginal_likelihood(
     value = -0.5 * y @ alpha - np.log(np.diag(factor)).sum() - 0.5 * n * np.log(2.0 * np.pi)
     if not gradient:
         return float(value), None
-    k_inv = cho_solve((factor, True), np.eye(n), check_finite=False)
+    k_inv, info = lapack.dpotri(factor, lower=1)  # inverse from the factor: ~4x cheaper than solves
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dpotri failed with info {info}")
+    k_inv = np.tril(k_inv) + np.tril(k_inv, -1).T
     q = np.outer(alpha, alpha) - k_inv
     weighted = q * k_f
     # sum_ij M_ij (x_id - x_jd)^2 expanded so no (n, n, D) tensor is formed (M symmetric)
@@ -187,7 +188,12 @@ def default_bounds(dim: int) -> np.ndarray:
 def starting_points(
     dim: int, restarts: int, rng: np.random.Generator, warm_start: Optional[np.ndarray]
 ) -> List[np.ndarray]:
-    """Deterministic starting log-parameters: warm start, two generic guesses, seeded draws.
+    """Deterministic starting log-parameters: a warm start or generic guesses and draws.
+
+    With a previous trial's optimum (``warm_start``) the starts are that optimum and the
+    long-length-scale guess: the data changed by one trial, so the old optimum is the best
+    informed guess and further restarts mostly cost time. Without it: the two generic guesses
+    (unit and long length scales) and ``restarts`` seeded random draws.
 
     Parameters
     ----------
@@ -204,10 +210,11 @@ def starting_points(
     -------
     list of ndarray
     """
-    starts = [] if warm_start is None else [np.asarray(warm_start, dtype=np.float64)]
     # unit length scales suit wiggly data, long ones near-linear dynamics
-    starts.append(np.concatenate([np.zeros(dim), [0.0, np.log(1e-2)]]))
-    starts.append(np.concatenate([np.full(dim, np.log(10.0)), [np.log(10.0), np.log(1e-4)]]))
+    starts = [np.concatenate([np.zeros(dim), [0.0, np.log(1e-2)]]),
+              np.concatenate([np.full(dim, np.log(10.0)), [np.log(10.0), np.log(1e-4)]])]
+    if warm_start is not None:
+        return [np.asarray(warm_start, dtype=np.float64), starts[1]]
     for _ in range(restarts):
         starts.append(
             np.concatenate(
@@ -297,14 +304,9 @@ def se_mean_and_gradient(
     mean : ndarray, shape (K, G)
     gradient : ndarray, shape (K, G, D)
     """
-    scaled_x = x[:, None, :] * inv_sq_lengths[None, :, :]  # (K, G, D)
-    sq = (
-        (scaled_x * x[:, None, :]).sum(2)[:, :, None]
-        + ((centres * centres) @ inv_sq_lengths.T).T[None, :, :]
-        - 2.0 * scaled_x @ centres.T
-    )  # (K, G, p)
-    np.maximum(sq, 0.0, out=sq)
-    kern = signal_variances[None, :, None] * np.exp(-0.5 * sq)
+    scales = np.sqrt(inv_sq_lengths)
+    kern = np.stack([se_kernel(x, centres, inv_sq_lengths[g], signal_variances[g])
+                     for g in range(scales.shape[0])], axis=1)  # (K, G, p)
     weighted = kern * weights.T[None, :, :]  # (K, G, p)
     mean = weighted.sum(2)
     # sum_p a_p (x - z_p) = x sum_p a_p - sum_p a_p z_p: no (K, G, p, D) tensor
@@ -330,6 +332,8 @@ class GaussianProcess:
         Seed of the random restarts.
     bounds : ndarray, shape (D + 2, 2), optional
         Log-parameter bounds, :func:`default_bounds` if omitted.
+    predictor : {"auto", "exact", "sparse"}
+        ``"auto"`` uses the exact predictor up to ``max_centres`` points and DTC above.
     """
 
     def __init__(
@@ -341,7 +345,11 @@ class GaussianProcess:
         restarts: int = 2,
         seed: int = 0,
         bounds: Optional[np.ndarray] = None,
+        predictor: str = "auto",
     ) -> None:
+        if predictor not in ("auto", "exact", "sparse"):
+            raise ValueError(f"predictor must be 'auto', 'exact' or 'sparse', got {predictor!r}")
+        self.predictor = predictor
         if max_hyper_points < 2 or max_centres < 2:
             raise ValueError("max_hyper_points and max_centres must be at least 2")
         self.fixed_hyperparameters = hyperparameters
@@ -405,7 +413,7 @@ class GaussianProcess:
         self.inv_sq_lengths = 1.0 / hyp.length_scales**2
         sf2, sn2 = hyp.signal_variance, hyp.noise_variance
         n = xn.shape[0]
-        if n <= self.max_centres:
+        if self.predictor == "exact" or (self.predictor == "auto" and n <= self.max_centres):
             self.sparse = False
             self.centres = xn
             k = se_kernel(xn, xn, self.inv_sq_lengths, sf2) + sn2 * np.eye(n)

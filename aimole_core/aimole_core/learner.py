@@ -40,8 +40,8 @@ HISTORY_LENGTH = 3
 #: Learning modes; the first is the default (measured better, see benchmarks/mode_comparison.py).
 MODES = ("trust_region", "paper")
 #: At most this many training points for the hyperparameters, and centres of the predictor.
-MAX_HYPER_POINTS = 300
-MAX_CENTRES = 400
+MAX_HYPER_POINTS = 200
+MAX_CENTRES = 300
 
 
 @dataclass

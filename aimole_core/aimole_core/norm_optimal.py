@@ -78,8 +78,11 @@ def autonomous_weights(
     """
     if p.ndim != 2 or p.shape[0] % num_outputs or p.shape[1] % num_inputs:
         raise ValueError(f"P of shape {p.shape} does not split into {num_outputs} x {num_inputs} blocks")
-    row_norms = np.array([spectral_norm(p[o::num_outputs, :]) for o in range(num_outputs)])
-    col_norms = np.array([spectral_norm(p[:, r::num_inputs]) for r in range(num_inputs)])
+    # contiguous copies: strided views make every Lanczos product several times slower
+    row_norms = np.array([spectral_norm(np.ascontiguousarray(p[o::num_outputs, :]))
+                          for o in range(num_outputs)])
+    col_norms = np.array([spectral_norm(np.ascontiguousarray(p[:, r::num_inputs]))
+                          for r in range(num_inputs)])
     if not np.any(col_norms > 0.0):
         raise ValueError("P is zero: the model sees no effect of any input on any output")
     w_bar = np.where(row_norms > 0.0, 1.0 / np.where(row_norms > 0.0, row_norms, 1.0), 0.0)
@@ -88,7 +91,7 @@ def autonomous_weights(
 
 
 def damped_least_squares(
-    matvec, rmatvec, b: np.ndarray, size: int, dampings: Sequence[float], tol: float = 1e-10
+    matvec, rmatvec, b: np.ndarray, size: int, dampings: Sequence[float], tol: float = 1e-12
 ) -> np.ndarray:
     """Solutions of ``min ||A z - b||^2 + lambda ||z||^2`` for several ``lambda`` at once.
 

@@ -24,6 +24,10 @@ from typing import Protocol, Tuple
 import numpy as np
 
 
+#: Steps per roll-out at which the GP variance is evaluated (interpolated in between).
+VARIANCE_POINTS = 128
+
+
 class SteppableModel(Protocol):
     """What a roll-out needs from a dynamics model (see :class:`GPDynamicsModel`)."""
 
@@ -125,8 +129,13 @@ def output_variance(
     inputs: np.ndarray,
     a: np.ndarray,
     output_matrix: np.ndarray,
+    max_variance_points: int = VARIANCE_POINTS,
 ) -> np.ndarray:
     """First-order propagated predictive variance of the outputs along mean roll-outs.
+
+    The per-step GP variance is smooth along a trajectory (length scales span many samples),
+    so it is evaluated at most at ``max_variance_points`` evenly spaced steps and linearly
+    interpolated in between; this bounds the ``O(p^2)``-per-point cost independently of ``N``.
 
     Parameters
     ----------
@@ -137,6 +146,8 @@ def output_variance(
     a : ndarray, shape (K, N, M, M)
         ``A_n`` from :func:`rollout`.
     output_matrix : ndarray, shape (O, M)
+    max_variance_points : int
+        Steps at which the GP variance is evaluated exactly.
 
     Returns
     -------
@@ -145,13 +156,20 @@ def output_variance(
     """
     count, num_samples, num_inputs = inputs.shape
     m = states.shape[2]
-    step_var = model.latent_variance(
-        states[:, :-1].reshape(-1, m), inputs.reshape(-1, num_inputs)
-    ).reshape(count, num_samples, m)
+    steps = np.unique(np.round(np.linspace(0, num_samples - 1, min(num_samples, max_variance_points))).astype(int))
+    at_steps = model.latent_variance(
+        states[:, steps].reshape(-1, m), inputs[:, steps].reshape(-1, num_inputs)
+    ).reshape(count, steps.size, m)
+    all_steps = np.arange(num_samples)
+    step_var = np.empty((count, num_samples, m))
+    for k in range(count):
+        for i in range(m):
+            step_var[k, :, i] = np.interp(all_steps, steps, at_steps[k, :, i])
     sigma = np.zeros((count, m, m))
     out = np.empty((count, num_samples, output_matrix.shape[0]))
+    diag = np.arange(m)
     for n in range(num_samples):
         sigma = a[:, n] @ sigma @ np.swapaxes(a[:, n], 1, 2)
-        sigma[:, np.arange(m), np.arange(m)] += step_var[:, n]
+        sigma[:, diag, diag] += step_var[:, n]
         out[:, n] = np.einsum("om,kmp,op->ko", output_matrix, sigma, output_matrix)
     return out

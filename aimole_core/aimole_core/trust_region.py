@@ -28,8 +28,8 @@ import numpy as np
 from .norm_optimal import norm_optimal_deltas
 from .rollout import SteppableModel, output_variance, rollout
 
-#: Candidate dampings: half-decades from 1e-3 to 1e2 (1 = paper step included).
-DAMPINGS = 10.0 ** np.arange(-3.0, 2.01, 0.5)
+#: Candidate dampings: half-decades from 1e-6 to 1e1 (1 = paper step included).
+DAMPINGS = 10.0 ** np.arange(-6.0, 1.01, 0.5)
 
 
 def expected_costs(

@@ -31,8 +31,10 @@ from pathlib import Path
 from typing import IO, Sequence
 
 import rclpy
+from aimole_core import MODES
 from aimole_msgs.msg import LearningProgress, TrialResult
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 from rich.console import Console
 from rich.live import Live
 from rich.table import Table
@@ -77,7 +79,8 @@ def experiment_environment(base: dict[str, str] | None = None) -> dict[str, str]
     """
     env = dict(os.environ if base is None else base)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env.setdefault("ROS_DOMAIN_ID", str(150 + os.getpid() % 50))  # above the usual test range
+    # Domains above 101 collide with Linux ephemeral ports; 60-99 keeps clear of 0 and of 42.
+    env.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 40))
     roots = []
     for package in ("aimole_ros", "sim_scara", "aimole_core"):
         module = sys.modules.get(package) or __import__(package)
@@ -127,14 +130,14 @@ class NodeProcesses:
     """The node processes of one experiment; stops them all, in order, whatever happens."""
 
     def __init__(self, log_dir: Path, env: dict[str, str]) -> None:
-        self._log_dir = log_dir
+        self.log_dir = log_dir
         self._env = env
         self.processes: dict[str, subprocess.Popen] = {}
         self._logs: dict[str, IO[bytes]] = {}
 
     def start(self, name: str, module: str, arguments: Sequence[str]) -> None:
         """Start ``python -m module arguments`` in its own session, logging to ``<name>.log``."""
-        log = open(self._log_dir / f"{name}.log", "wb")
+        log = open(self.log_dir / f"{name}.log", "wb")
         self._logs[name] = log
         self.processes[name] = subprocess.Popen(
             [sys.executable, "-m", module, *arguments],
@@ -171,7 +174,7 @@ class NodeProcesses:
 
     def log_tail(self, name: str, lines: int = 15) -> str:
         """The last lines of a process's log."""
-        path = self._log_dir / f"{name}.log"
+        path = self.log_dir / f"{name}.log"
         text = path.read_text(errors="replace") if path.exists() else ""
         return "\n".join(text.splitlines()[-lines:])
 
@@ -193,7 +196,7 @@ class ProgressTable:
     def render(self) -> Table:
         table = Table(title="AI-MOLE experiment")
         for column in ("reference", "trial", "eps", "tip RMS [mm]", "tip max [mm]", "learner [s]", "phase"):
-            table.add_column(column, justify="left" if column == "reference" else "right")
+            table.add_column(column, justify="left" if column == "reference" else "right", no_wrap=True)
         for row in self.rows:
             table.add_row(
                 row.reference_name, str(row.trial_index + 1), f"{row.normalized_error:.4f}",
@@ -201,8 +204,12 @@ class ProgressTable:
                 _PHASE_NAMES.get(row.phase, "?"),
             )
         for msg in self.aborts:
-            table.add_row(msg.reference_name, str(msg.trial_index + 1), "[red]ABORTED", "", "", "", msg.abort_reason[:60])
+            table.add_row(msg.reference_name, str(msg.trial_index + 1), "[red]ABORTED", "", "", "", "aborted")
         return table
+
+
+def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def run_experiment(settings: ExperimentSettings, console: Console | None = None) -> int:
@@ -228,7 +235,10 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     nodes = NodeProcesses(log_dir, env)
     progress = ProgressTable()
     context = rclpy.Context()
-    rclpy.init(args=[], context=context)
+    # Our own handlers: Ctrl-C and SIGTERM must reach the cleanup below, which stops the nodes
+    # (they run in their own sessions, so nobody else would).
+    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     watcher = rclpy.create_node("aimole_experiment", context=context)
     watcher.create_subscription(LearningProgress, topics.PROGRESS, progress.on_progress, topics.PROGRESS_QOS)
     watcher.create_subscription(TrialResult, topics.TRIAL_RESULT, progress.on_result, topics.RESULT_QOS)
@@ -258,12 +268,16 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
         executor.shutdown()
         watcher.destroy_node()
         rclpy.try_shutdown(context=context)
+        signal.signal(signal.SIGTERM, previous_sigterm)
     wall_time = time.monotonic() - started
+    for msg in progress.aborts:
+        console.print(f"[red]{msg.reference_name} trial {msg.trial_index + 1} aborted:[/red] {msg.abort_reason}",
+                      soft_wrap=True)
     if failure is not None:
         name, code = failure
         console.print(f"[red]{name} failed (exit code {code}) after {wall_time:.1f} s")
         if name in nodes.processes:
-            console.print(nodes.log_tail(name), markup=False, highlight=False)
+            console.print(nodes.log_tail(name), markup=False, highlight=False, soft_wrap=True)
     if bag_dir.exists():
         from aimole_ros.report import write_run_report
 
@@ -289,8 +303,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--trials", type=int, default=15, help="trials per reference, probes included")
     parser.add_argument("--duration", type=float, default=0.0,
                         help="trial length in seconds (0: each motion's own length)")
-    parser.add_argument("--mode", default="",
-                        help="learner mode, e.g. 'paper' (empty: the library's best-measured default)")
+    parser.add_argument("--mode", choices=MODES, default=None,
+                        help="learner mode (default: the library's best-measured one)")
     parser.add_argument("--timing", choices=("lockstep", "realtime"), default="lockstep",
                         help="lockstep (simulator steps on each command: deterministic, fast) or "
                              "realtime (sample-rate streaming, as on hardware)")
@@ -310,7 +324,7 @@ def _run_from_arguments(arguments: argparse.Namespace) -> int:
         duration=arguments.duration,
         timing=arguments.timing,
         seed=arguments.seed,
-        mode=arguments.mode,
+        mode=arguments.mode or "",
     )
     if arguments.output is not None:
         settings.output = arguments.output

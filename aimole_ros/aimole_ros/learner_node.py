@@ -36,6 +36,7 @@ import numpy as np
 import rclpy
 from aimole_core import AIMOLE
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
@@ -120,15 +121,19 @@ class LearnerNode(Node):
                     "learned under that name (a new motion needs a new name)"
                 )
             return  # the same reference again (e.g. re-delivered): nothing to do
-        self._learner = AIMOLE(
-            reference.positions,
-            self._output_matrix,
-            reference.sample_time,
-            input_limits=self._config.limits_array(),
-            mode=self._config.mode,
-            seed=self._config.seed,
-        )
-        self._reference = reference
+        try:
+            learner = AIMOLE(
+                reference.positions,
+                self._output_matrix,
+                reference.sample_time,
+                input_limits=self._config.limits_array(),
+                mode=self._config.mode,
+                seed=self._config.seed,
+            )
+        except ValueError as error:  # a well-formed message the algorithm still cannot use
+            self.get_logger().error(f"rejected reference {reference.name!r}: {error}")
+            return
+        self._learner, self._reference = learner, reference
         self.get_logger().info(
             f"new reference {reference.name!r}: {reference.num_samples} samples at "
             f"{reference.sample_time} s, mode {self._learner.mode}"
@@ -148,7 +153,11 @@ class LearnerNode(Node):
             )
             return
         started = time.perf_counter()
-        self._learner.observe(np.array(trial.inputs), np.array(trial.states))
+        try:
+            self._learner.observe(np.array(trial.inputs), np.array(trial.states))
+        except ValueError as error:  # observe() leaves the learner unchanged on bad data
+            self.get_logger().error(f"rejected trial result: {error}")
+            return
         self._pending_input = None
         done = 0 < self._trials_per_reference <= self._learner.num_trials
         if not done:
@@ -224,13 +233,18 @@ class LearnerNode(Node):
 def main(args: list[str] | None = None) -> None:
     """Run the learner node until shut down (Ctrl-C / SIGINT / SIGTERM)."""
     rclpy.init(args=sys.argv if args is None else args)
-    node = LearnerNode()
+    node = None
     try:
+        node = LearnerNode()
         rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except ValueError as error:
+        print(f"learner: invalid parameter: {error}", file=sys.stderr)
+        raise SystemExit(2) from None
     finally:
-        node.destroy_node()
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
 
 

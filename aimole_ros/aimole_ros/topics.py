@@ -35,30 +35,18 @@ PROGRESS = "/aimole/progress"
 LEARNER_CONFIG = "/aimole/learner_config"
 RESET_SERVICE = "/scara/reset"
 
-STREAM_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-RESULT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-PROGRESS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+
+
+def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE, durability=durability
+    )
+
+
+STREAM_QOS = _reliable(1000, DurabilityPolicy.VOLATILE)
+LATCHED_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
+RESULT_QOS = _reliable(10, DurabilityPolicy.VOLATILE)
+PROGRESS_QOS = _reliable(100, DurabilityPolicy.VOLATILE)
 
 #: Every topic of an experiment: name -> (type string as in a bag, QoS it is published with).
 EXPERIMENT_TOPICS: dict[str, tuple[str, QoSProfile]] = {

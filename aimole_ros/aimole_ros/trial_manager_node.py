@@ -25,6 +25,24 @@ Before the first trial it waits until the simulator/arm, the learner and (if
 ``recorder_node`` is set) the recorder are matched, because DDS discovery is not instant and a
 publisher's first messages would otherwise be lost.
 
+Parameters
+----------
+references : string[]             reference motions (``sim_scara.reference_motions``), unset: all
+trials_per_reference : int        trials per reference, probes included (15)
+duration : double                 trial length [s], 0 for the motions' own length
+sample_time : double              [s] (0.01)
+timing : string                   ``lockstep`` or ``realtime``
+joint_names : string[]            joints, in the command order of the effort controller
+torque_limits : double[]          [N m] per joint; unset: the simulated arm's
+joint_lower_limits, joint_upper_limits : double[]   allowed joint range [rad]; unset: end stops
+tracking_error_margin : double    [rad] tolerated beyond the reference's excursion (0.5)
+robot_timeout : double            [s] longest silence of the arm (joint states, reset) (2)
+learner_timeout : double          [s] longest wait for an input trajectory (600; a killed
+                                  learner is noticed sooner, when DDS drops its publisher)
+startup_timeout : double          [s] longest wait for the peers before the first trial (30)
+reset_service : string            ``std_srvs/Trigger`` that homes the arm (``/scara/reset``)
+recorder_node : string            node that must record every topic first ("" = do not wait)
+
 Exit code of :func:`main`: 0 all trials done, 1 a trial was aborted (or the node was
 interrupted), 2 the peers never appeared, 3 a parameter is invalid.
 """
@@ -42,6 +60,7 @@ from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from sim_scara import ScaraParams, reference_motions
 from std_msgs.msg import Float64MultiArray
@@ -61,7 +80,7 @@ from aimole_ros.conversions import (
     reference_to_msg,
     trial_result_to_msg,
 )
-from aimole_ros.parameters import declare_optional_floats
+from aimole_ros.parameters import declare_optional_array, declare_optional_floats
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
 
 NODE_NAME = "trial_manager"
@@ -87,7 +106,7 @@ class TrialManagerNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         defaults = ScaraParams()
-        self.declare_parameter("references", [""])
+        wanted = declare_optional_array(self, "references", Parameter.Type.STRING_ARRAY)
         self.declare_parameter("trials_per_reference", 15)
         self.declare_parameter("duration", 0.0)
         self.declare_parameter("sample_time", 0.01)
@@ -98,7 +117,7 @@ class TrialManagerNode(Node):
         joint_upper = declare_optional_floats(self, "joint_upper_limits") or list(defaults.joint_upper)
         self.declare_parameter("tracking_error_margin", 0.5)
         self.declare_parameter("robot_timeout", 2.0)
-        self.declare_parameter("learner_timeout", 120.0)
+        self.declare_parameter("learner_timeout", 600.0)
         self.declare_parameter("startup_timeout", 30.0)
         self.declare_parameter("reset_service", topics.RESET_SERVICE)
         self.declare_parameter("recorder_node", "")
@@ -121,7 +140,7 @@ class TrialManagerNode(Node):
         self._sample_time = float(self.get_parameter("sample_time").value)
         duration = float(self.get_parameter("duration").value)
         motions = reference_motions(self._sample_time, duration if duration > 0.0 else None)
-        wanted = [name for name in self.get_parameter("references").value if name] or list(motions)
+        wanted = wanted or list(motions)
         unknown = [name for name in wanted if name not in motions]
         if unknown:
             raise ValueError(f"unknown references {unknown}; known: {sorted(motions)}")
@@ -136,7 +155,6 @@ class TrialManagerNode(Node):
         self._received_states: list[np.ndarray] = []  # joint states since the last reset
         self._inputs: dict[tuple[str, int], InputTrajectoryData] = {}
         self._progress: set[tuple[str, int]] = set()
-        self._current: Reference | None = None
         self._bounds: np.ndarray | None = None  # tracking-error bounds of the running trial
 
         self._command_pub = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
@@ -214,6 +232,7 @@ class TrialManagerNode(Node):
             "command subscriber": lambda: self._command_pub.get_subscription_count() > 0,
             "learner (reference subscriber)": lambda: self._reference_pub.get_subscription_count() > 0,
             "learner (trial result subscriber)": lambda: self._result_pub.get_subscription_count() > 0,
+            "learner (input trajectory publisher)": lambda: self._input_sub.get_publisher_count() > 0,
         }
         if self._recorder_node:
             checks[f"recorder node {self._recorder_node!r}"] = self._recorder_subscribed
@@ -242,7 +261,6 @@ class TrialManagerNode(Node):
             f"starting {self._trials} trials x {[ref.name for ref in self._references]} ({self._timing})"
         )
         for reference in self._references:
-            self._current = reference
             self._reference_pub.publish(reference_to_msg(reference, self.get_clock().now().to_msg()))
             for trial_index in range(self._trials):
                 try:
@@ -357,8 +375,8 @@ class TrialManagerNode(Node):
             self._command_pub.publish(effort_command_msg(torque))
             applied.append(torque)
             tick = start + (n + 1) * self._sample_time
-            self._spin_until(lambda: time.monotonic() >= tick, max(0.0, tick - time.monotonic()) + 1.0)
-            now = time.monotonic()
+            while (now := time.monotonic()) < tick:  # wake at the tick, not a poll period later
+                self._executor.spin_once(timeout_sec=tick - now)
             if len(self._received_states) > last_count:
                 last_count, last_time = len(self._received_states), now
             elif now - last_time > self._robot_timeout:

@@ -228,7 +228,11 @@ def main(args: Sequence[str] | None = None) -> None:
         executor = SingleThreadedExecutor()
         node = ScaraSimNode()
         executor.add_node(node)
-        executor.spin()
+        # A bounded wait instead of executor.spin(): rclpy's SIGTERM handler shuts the context
+        # down from another thread and, rarely, the blocked wait misses the wake-up (seen here
+        # with rclpy 7.1); re-checking the context every 0.2 s makes shutdown certain.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as error:

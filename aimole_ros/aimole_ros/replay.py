@@ -1,0 +1,293 @@
+"""``aimole replay BAG``: the learning table, plots, an offline re-run and playback, from a bag.
+
+Without any node running, the bag alone gives:
+
+- the learning table (printed with rich) and the run report files (:mod:`aimole_ros.report`)
+  in ``--output`` (default: ``<bag>_replay`` next to the bag);
+- ``--verify``: the learner re-run offline. A fresh :class:`aimole_core.AIMOLE` per reference,
+  built from the recorded reference and learner configuration, observes the recorded trial
+  results in order (skipping aborted ones and ones the learner node rejects, as it does), and
+  each input it proposes is compared with the recorded ``InputTrajectory`` for that trial. It
+  passes when every recorded input is reproduced within ``--tolerance`` (N m, max abs);
+- ``--publish``: every recorded message republished on its topic with its recorded QoS at the
+  recorded pace (``--rate`` scales it), like ``ros2 bag play``, on this machine's DDS.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from aimole_ros.bag_reader import Bag
+from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
+
+#: Default verification tolerance [N m]: the re-run is the same computation on the same data,
+#: so only floating-point reordering (BLAS threads) may separate it from the recording.
+DEFAULT_TOLERANCE = 1e-9
+
+
+# -- verification -----------------------------------------------------------------------------
+
+
+@dataclass
+class ReferenceVerification:
+    """Outcome of re-running the learner on one reference."""
+
+    name: str
+    compared: int = 0
+    max_deviation: float = 0.0
+    problems: list[str] = field(default_factory=list)
+
+    def passed(self, tolerance: float) -> bool:
+        """True if every recorded input was compared and within ``tolerance``."""
+        return not self.problems and self.compared > 0 and self.max_deviation <= tolerance
+
+
+def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
+                     tolerance: float) -> ReferenceVerification:
+    """Re-run ``AIMOLE`` on one reference's recorded trials; compare its inputs with the bag's."""
+    from aimole_core import AIMOLE
+
+    from aimole_ros.conversions import joint_output_matrix
+
+    result = ReferenceVerification(record.name)
+    if record.reference is None or experiment.config is None:
+        result.problems.append("reference or learner configuration not recorded")
+        return result
+    config, reference = experiment.config, record.reference
+    learner = AIMOLE(reference.positions, joint_output_matrix(config.input_names),
+                     reference.sample_time, input_limits=config.limits_array(),
+                     mode=config.mode, seed=config.seed)
+    proposed = {0: (learner.next_input(), learner.mode)}
+    for trial in record.trials:
+        # The learner node learns only from the trial it waits for, run to the end.
+        if trial.aborted or trial.trial_index != learner.num_trials:
+            continue
+        if trial.num_samples != reference.num_samples:
+            continue
+        learner.observe(np.array(trial.inputs), np.array(trial.states))
+        proposed[trial.trial_index + 1] = (learner.next_input(), learner.mode)
+    for recorded in record.inputs:
+        if recorded.trial_index not in proposed:
+            result.problems.append(f"trial {recorded.trial_index}: recorded input has no "
+                                   "counterpart in the re-run")
+            continue
+        inputs, mode = proposed[recorded.trial_index]
+        if recorded.mode != mode:
+            result.problems.append(f"trial {recorded.trial_index}: mode {recorded.mode!r} "
+                                   f"recorded, {mode!r} re-run")
+        if recorded.inputs.shape != inputs.shape:
+            result.problems.append(f"trial {recorded.trial_index}: shape {recorded.inputs.shape}"
+                                   f" recorded, {inputs.shape} re-run")
+            continue
+        deviation = float(np.max(np.abs(recorded.inputs - inputs)))
+        result.compared += 1
+        result.max_deviation = max(result.max_deviation, deviation)
+        if deviation > tolerance:
+            result.problems.append(f"trial {recorded.trial_index}: input differs by "
+                                   f"{deviation:.3e} N m")
+    if not record.inputs:
+        result.problems.append("no input trajectory recorded")
+    return result
+
+
+def verify_experiment(experiment: RecordedExperiment,
+                      tolerance: float = DEFAULT_TOLERANCE) -> list[ReferenceVerification]:
+    """:func:`verify_reference` for every reference of the experiment, in recording order."""
+    if not tolerance >= 0.0:
+        raise ValueError(f"tolerance must be non-negative, got {tolerance}")
+    return [verify_reference(record, experiment, tolerance)
+            for record in experiment.references.values()]
+
+
+# -- playback ---------------------------------------------------------------------------------
+
+
+def qos_from_profile(profile: dict[str, Any]):
+    """An :class:`rclpy.qos.QoSProfile` from one profile of a bag's ``offered_qos_profiles``."""
+    from rclpy.duration import Duration
+    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                           ReliabilityPolicy)
+
+    def policy(enum, value):
+        return enum(value) if isinstance(value, int) else enum[str(value).upper()]
+
+    def duration(value):
+        return Duration(seconds=int(value["sec"]), nanoseconds=int(value["nsec"]))
+
+    return QoSProfile(
+        history=policy(HistoryPolicy, profile["history"]),
+        depth=max(int(profile.get("depth", 1)), 1),
+        reliability=policy(ReliabilityPolicy, profile["reliability"]),
+        durability=policy(DurabilityPolicy, profile["durability"]),
+        deadline=duration(profile["deadline"]),
+        lifespan=duration(profile["lifespan"]),
+        liveliness=policy(LivelinessPolicy, profile["liveliness"]),
+        liveliness_lease_duration=duration(profile["liveliness_lease_duration"]),
+        avoid_ros_namespace_conventions=bool(profile["avoid_ros_namespace_conventions"]),
+    )
+
+
+def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0) -> int:
+    """Republish every message of ``bag`` at its recorded pace (``rate`` x); return the count.
+
+    Parameters
+    ----------
+    bag
+        The bag to play.
+    rate
+        Playback speed factor (2.0: twice as fast).
+    delay
+        Seconds to wait after creating the publishers, so subscribers can discover them.
+    """
+    if not rate > 0.0:
+        raise ValueError(f"rate must be positive, got {rate}")
+    import rclpy
+
+    from aimole_ros.message_definitions import message_class
+
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context)
+    node = rclpy.create_node("aimole_replay", context=context)
+    try:
+        publishers = {}
+        for name, info in bag.topics.items():
+            qos = qos_from_profile(info.offered_qos_profiles[0]) if info.offered_qos_profiles \
+                else 10
+            publishers[name] = node.create_publisher(message_class(info.msg_type), name, qos)
+        time.sleep(delay)
+        count, start_wall, start_log = 0, None, None
+        for raw in bag.raw_messages():
+            if start_wall is None:
+                start_wall, start_log = time.monotonic(), raw.log_time_ns
+            due = start_wall + (raw.log_time_ns - start_log) * 1e-9 / rate
+            pause = due - time.monotonic()
+            if pause > 0:
+                time.sleep(pause)
+            publishers[raw.topic].publish(raw.data)  # CDR bytes, published unchanged
+            count += 1
+        time.sleep(min(delay, 1.0))  # let reliable samples reach late readers before leaving
+        return count
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+# -- command line -----------------------------------------------------------------------------
+
+
+def learning_table(experiment: RecordedExperiment, metrics):
+    """A rich table with one row per completed trial (errors recomputed, learner's time)."""
+    from rich.table import Table
+
+    table = Table(title="AI-MOLE learning table (from the bag)")
+    for column in ("reference", "trial", "eps", "tip rms [mm]", "tip max [mm]", "mode",
+                   "learner [s]"):
+        table.add_column(column, justify="left" if column in ("reference", "mode") else "right")
+    for m in metrics:
+        compute = {p.trial_index: p.compute_time
+                   for p in experiment.references[m.name].progress}
+        for index, eps, rms, peak in zip(m.trial_indices, m.normalized_errors, m.tip_rms_mm,
+                                         m.tip_max_mm):
+            seconds = compute.get(index)
+            table.add_row(m.name, str(index + 1), f"{eps:.4f}", f"{rms:.3f}", f"{peak:.3f}",
+                          m.mode, "" if seconds is None else f"{seconds:.2f}")
+        for index in m.aborted_trials:
+            table.add_row(m.name, str(index + 1), "[red]aborted", "", "", m.mode, "")
+    return table
+
+
+def run(arguments: argparse.Namespace) -> int:
+    """Carry out ``aimole replay`` for parsed arguments; return the exit code."""
+    from rich.console import Console
+
+    from aimole_ros.report import experiment_metrics, write_report
+
+    console = Console()
+    bag_path = Path(arguments.bag)
+    try:
+        bag = Bag(bag_path)
+    except (FileNotFoundError, ValueError) as error:
+        console.print(f"[red]cannot open {bag_path}: {error}")
+        return 2
+    if not bag.complete:
+        console.print("[yellow]the MCAP file has no summary (cut short): reading what is there")
+    status = 0
+    if not arguments.publish_only:
+        experiment = RecordedExperiment.from_bag(bag)
+        for line in experiment.rejected:
+            console.print(f"[yellow]rejected: {line}")
+        metrics = experiment_metrics(experiment)
+        console.print(learning_table(experiment, metrics))
+        output = arguments.output or bag_path.resolve().parent / f"{bag_path.resolve().name}_replay"
+        write_report(experiment, output, source=str(bag_path))
+        console.print(f"report and plots: {output}")
+        if arguments.verify:
+            started = time.monotonic()
+            results = verify_experiment(experiment, arguments.tolerance)
+            for result in results:
+                ok = result.passed(arguments.tolerance)
+                console.print(
+                    f"verify {result.name}: {'[green]PASS' if ok else '[red]FAIL'}[/] "
+                    f"{result.compared} inputs compared, max deviation "
+                    f"{result.max_deviation:.3e} N m (tolerance {arguments.tolerance:.1e})")
+                for problem in result.problems:
+                    console.print(f"  - {problem}")
+                status = status or (0 if ok else 1)
+            if not results:
+                console.print("[red]verify: no reference in the bag")
+                status = 1
+            console.print(f"verification took {time.monotonic() - started:.1f} s")
+    if arguments.publish or arguments.publish_only:
+        count = publish_bag(bag, rate=arguments.rate, delay=arguments.delay)
+        console.print(f"published {count} messages at {arguments.rate:g}x")
+    return status
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Register the ``replay`` subcommand on an ``aimole`` argument parser (sets ``func``)."""
+    parser = subparsers.add_parser(
+        "replay",
+        help="rebuild the learning table and plots from a bag; verify or republish it",
+        description=__doc__.split("\n\n")[0] + " Everything comes from the bag alone.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    add_arguments(parser)
+    parser.set_defaults(func=run)
+    return parser
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``aimole replay``."""
+    parser.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or .mcap file")
+    parser.add_argument("--output", type=Path, default=None,
+                        help="folder for summary.json, report.md and the plots "
+                             "(default: <bag>_replay next to the bag)")
+    parser.add_argument("--verify", action="store_true",
+                        help="re-run the learner offline and check every recorded input")
+    parser.add_argument("--tolerance", type=float, default=DEFAULT_TOLERANCE,
+                        help="largest accepted input deviation in --verify [N m]")
+    parser.add_argument("--publish", action="store_true",
+                        help="republish the recorded messages at their recorded pace")
+    parser.add_argument("--publish-only", action="store_true",
+                        help="only republish (no table, report or verification)")
+    parser.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
+    parser.add_argument("--delay", type=float, default=1.0,
+                        help="seconds between creating the publishers and the first message")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m aimole_ros.replay BAG [...]`` (same as ``aimole replay``)."""
+    parser = argparse.ArgumentParser(prog="aimole replay", description=__doc__.split("\n\n")[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

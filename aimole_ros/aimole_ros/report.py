@@ -1,0 +1,295 @@
+"""Run report of an experiment: ``summary.json``, ``report.md`` and PNG plots.
+
+Every figure is recomputed from the recorded trial data (not from what the learner reported):
+
+- normalised error ``eps_j = ||r - y_j|| / ||r - y_1||`` over the completed trials, ``y_1`` the
+  first completed trial, ``y_j[n] = C x_j[n+1]`` the measured joint positions;
+- needle-tip error: distance between the tip positions (forward kinematics of the SCARA,
+  :func:`sim_scara.forward_kinematics`) of ``y_j`` and of ``r``, RMS and maximum in mm.
+
+Plots (matplotlib, Agg backend): ``learning_curve.png`` (eps per trial, log axis),
+``joint_tracking.png`` (final trial against the reference, per joint), ``tip_path.png``
+(needle-tip path in the task plane with the reference) and ``tip_error.png`` (tip error of
+the final trial over time, mm).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from aimole_ros.conversions import TrialData, joint_output_matrix
+from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
+
+PLOT_FILES = ("learning_curve.png", "joint_tracking.png", "tip_path.png", "tip_error.png")
+
+
+@dataclass(frozen=True)
+class ReferenceMetrics:
+    """Per completed trial of one reference (lists aligned with ``trial_indices``)."""
+
+    name: str
+    mode: str
+    trial_indices: list[int]
+    normalized_errors: list[float]
+    tip_rms_mm: list[float]
+    tip_max_mm: list[float]
+    aborted_trials: list[int]
+
+
+def tip_positions(joint_angles: np.ndarray, link_lengths: tuple[float, float]) -> np.ndarray:
+    """Needle-tip positions [m], shape ``(N, 2)``, of joint angles ``(N, 2)`` [rad]."""
+    from sim_scara import ScaraParams, forward_kinematics
+
+    return forward_kinematics(np.asarray(joint_angles, dtype=float),
+                              ScaraParams(link_lengths=tuple(link_lengths)))
+
+
+def default_link_lengths() -> tuple[float, float]:
+    """Link lengths [m] of the default simulated arm (what the learner uses unless told)."""
+    from sim_scara import ScaraParams
+
+    return tuple(ScaraParams().link_lengths)
+
+
+def measured_outputs(trial: TrialData, joint_names: tuple[str, ...]) -> np.ndarray:
+    """``y[n] = C x[n+1]``: the measured joint positions of a trial, shape ``(N, J)``."""
+    return trial.states[1:] @ joint_output_matrix(joint_names).T
+
+
+def tip_error_mm(reference: np.ndarray, outputs: np.ndarray,
+                 link_lengths: tuple[float, float]) -> np.ndarray:
+    """Tip distance [mm] per sample between the reference's and the measured pose."""
+    return 1e3 * np.linalg.norm(
+        tip_positions(outputs, link_lengths) - tip_positions(reference, link_lengths), axis=1)
+
+
+def reference_metrics(record: ReferenceRecord, joint_names: tuple[str, ...],
+                      link_lengths: tuple[float, float]) -> ReferenceMetrics:
+    """Normalised and tip errors of every completed trial of one reference.
+
+    Raises
+    ------
+    ValueError
+        If the reference trajectory was not recorded.
+    """
+    if record.reference is None:
+        raise ValueError(f"the bag holds trials of {record.name!r} but not its reference")
+    r = record.reference.positions
+    indices, eps, rms, peak = [], [], [], []
+    first_norm = None
+    for trial in record.completed_trials:
+        y = measured_outputs(trial, joint_names)
+        error_norm = float(np.linalg.norm(r - y))
+        first_norm = error_norm if first_norm is None else first_norm
+        indices.append(trial.trial_index)
+        eps.append(error_norm / first_norm if first_norm > 0 else 0.0)
+        distance = tip_error_mm(r, y, link_lengths)
+        rms.append(float(np.sqrt(np.mean(distance**2))))
+        peak.append(float(np.max(distance)))
+    aborted = [trial.trial_index for trial in record.trials if trial.aborted]
+    return ReferenceMetrics(record.name, record.mode, indices, eps, rms, peak, aborted)
+
+
+def experiment_metrics(experiment: RecordedExperiment,
+                       link_lengths: tuple[float, float] | None = None) -> list[ReferenceMetrics]:
+    """:func:`reference_metrics` for every reference that has trials, in recording order."""
+    joint_names = _joint_names(experiment)
+    lengths = link_lengths or default_link_lengths()
+    return [reference_metrics(record, joint_names, lengths)
+            for record in experiment.references.values() if record.trials]
+
+
+def _joint_names(experiment: RecordedExperiment) -> tuple[str, ...]:
+    if experiment.joint_names is not None:
+        return experiment.joint_names
+    for record in experiment.references.values():
+        if record.reference is not None:
+            return record.reference.joint_names
+    raise ValueError("the bag holds neither the learner configuration nor a reference")
+
+
+def summary_dict(metrics: list[ReferenceMetrics]) -> dict[str, Any]:
+    """The ``summary.json`` content: per reference its error lists and learner mode."""
+    return {
+        m.name: {
+            "mode": m.mode,
+            "trial_indices": m.trial_indices,
+            "normalized_errors": m.normalized_errors,
+            "tip_rms_mm": m.tip_rms_mm,
+            "tip_max_mm": m.tip_max_mm,
+            "aborted_trials": m.aborted_trials,
+        }
+        for m in metrics
+    }
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")  # headless: files only
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _finished(fig, title: str | None = None):
+    """Title and tight layout: the last touch every figure gets."""
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _final_trials(experiment: RecordedExperiment, metrics: list[ReferenceMetrics]):
+    """(name, reference, final completed trial, its outputs) per reference with trials."""
+    joint_names = _joint_names(experiment)
+    finals = []
+    for m in metrics:
+        record = experiment.references[m.name]
+        if record.completed_trials:
+            trial = record.completed_trials[-1]
+            finals.append((m.name, record.reference, trial, measured_outputs(trial, joint_names)))
+    return finals
+
+
+def learning_curve_figure(metrics: list[ReferenceMetrics]):
+    """Normalised error per completed trial, one line per reference, logarithmic axis."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for m in metrics:
+        ax.semilogy(np.arange(1, len(m.normalized_errors) + 1), m.normalized_errors, "o-",
+                    label=f"{m.name} ({m.mode})")
+    ax.set(xlabel="completed trial", ylabel=r"normalised error $\|r-y_j\| / \|r-y_1\|$",
+           title="Learning curve")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    return _finished(fig)
+
+
+def joint_tracking_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetrics]):
+    """Final trial against the reference: one row per reference, one column per joint."""
+    plt = _pyplot()
+    joint_names = _joint_names(experiment)
+    finals = _final_trials(experiment, metrics)
+    rows = max(len(finals), 1)
+    fig, axes = plt.subplots(rows, len(joint_names), figsize=(4.2 * len(joint_names), 2.6 * rows),
+                             squeeze=False)
+    for row, (name, reference, trial, y) in enumerate(finals):
+        t = (np.arange(reference.num_samples) + 1) * reference.sample_time
+        for col, joint in enumerate(joint_names):
+            ax = axes[row][col]
+            ax.plot(t, reference.positions[:, col], "k--", label="reference")
+            ax.plot(t, y[:, col], label=f"trial {trial.trial_index + 1}")
+            ax.set(title=f"{name}: {joint}", xlabel="time [s]", ylabel="angle [rad]")
+            ax.legend(fontsize="small")
+    return _finished(fig, "Joint tracking of the final trial")
+
+
+def tip_path_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetrics],
+                    link_lengths: tuple[float, float]):
+    """Needle-tip path of the final trial and of the reference in the task plane [mm]."""
+    plt = _pyplot()
+    finals = _final_trials(experiment, metrics)
+    fig, axes = plt.subplots(1, max(len(finals), 1), figsize=(4.4 * max(len(finals), 1), 4.2),
+                             squeeze=False)
+    for col, (name, reference, trial, y) in enumerate(finals):
+        ax = axes[0][col]
+        ref_tip = 1e3 * tip_positions(reference.positions, link_lengths)
+        tip = 1e3 * tip_positions(y, link_lengths)
+        ax.plot(ref_tip[:, 0], ref_tip[:, 1], "k--", label="reference")
+        ax.plot(tip[:, 0], tip[:, 1], label=f"trial {trial.trial_index + 1}")
+        ax.set(title=name, xlabel="x [mm]", ylabel="y [mm]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.legend(fontsize="small")
+    return _finished(fig, "Needle-tip path in the task plane")
+
+
+def tip_error_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetrics],
+                     link_lengths: tuple[float, float]):
+    """Needle-tip error of the final trial over time [mm], one line per reference."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    for name, reference, trial, y in _final_trials(experiment, metrics):
+        t = (np.arange(reference.num_samples) + 1) * reference.sample_time
+        ax.plot(t, tip_error_mm(reference.positions, y, link_lengths),
+                label=f"{name}, trial {trial.trial_index + 1}")
+    ax.set(xlabel="time [s]", ylabel="tip error [mm]", title="Needle-tip error of the final trial")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    return _finished(fig)
+
+
+def write_plots(experiment: RecordedExperiment, metrics: list[ReferenceMetrics],
+                out_dir: Path, link_lengths: tuple[float, float] | None = None) -> list[Path]:
+    """Write the four PNG plots (see the module docstring); return their paths."""
+    plt = _pyplot()
+    lengths = link_lengths or default_link_lengths()
+    figures = (learning_curve_figure(metrics), joint_tracking_figure(experiment, metrics),
+               tip_path_figure(experiment, metrics, lengths),
+               tip_error_figure(experiment, metrics, lengths))
+    paths = [Path(out_dir) / name for name in PLOT_FILES]
+    for fig, path in zip(figures, paths):
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return paths
+
+
+def report_markdown(metrics: list[ReferenceMetrics], source: str, rejected: list[str]) -> str:
+    """The ``report.md`` text: per reference a table of every completed trial, then the plots."""
+    lines = ["# AI-MOLE run report", "", f"Recomputed from the recorded trials in `{source}`.", ""]
+    for m in metrics:
+        lines += [f"## {m.name}", "", f"Learner mode: `{m.mode or 'unknown'}`.", ""]
+        if m.normalized_errors:
+            lines += [f"Final normalised error {m.normalized_errors[-1]:.4f}, tip error RMS "
+                      f"{m.tip_rms_mm[-1]:.3f} mm, max {m.tip_max_mm[-1]:.3f} mm.", ""]
+        lines += ["| trial | normalised error | tip RMS [mm] | tip max [mm] |",
+                  "|---:|---:|---:|---:|"]
+        for index, eps, rms, peak in zip(m.trial_indices, m.normalized_errors, m.tip_rms_mm,
+                                         m.tip_max_mm):
+            lines.append(f"| {index + 1} | {eps:.4f} | {rms:.3f} | {peak:.3f} |")
+        if m.aborted_trials:
+            lines += ["", "Aborted trials: " + ", ".join(str(i + 1) for i in m.aborted_trials)]
+        lines.append("")
+    if rejected:
+        lines += ["## Rejected messages", ""] + [f"- {line}" for line in rejected] + [""]
+    lines += ["## Plots", ""] + [f"![{name[:-4]}]({name})" for name in PLOT_FILES] + [""]
+    return "\n".join(lines)
+
+
+def write_report(experiment: RecordedExperiment, out_dir: str | os.PathLike[str],
+                 source: str = "the bag",
+                 link_lengths: tuple[float, float] | None = None) -> dict[str, Any]:
+    """Write ``summary.json``, ``report.md`` and the plots into ``out_dir``; return the summary."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    metrics = experiment_metrics(experiment, link_lengths)
+    summary = summary_dict(metrics)
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    write_plots(experiment, metrics, out_dir, link_lengths)
+    (out_dir / "report.md").write_text(
+        report_markdown(metrics, source, experiment.rejected), encoding="utf-8")
+    return summary
+
+
+def write_run_report(bag_dir: str | os.PathLike[str],
+                     run_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """Report of a recorded experiment: decode ``bag_dir``, write the files into ``run_dir``.
+
+    Returns
+    -------
+    dict
+        The ``summary.json`` content.
+
+    Raises
+    ------
+    ValueError
+        If the bag holds no experiment (no AI-MOLE topic, or trials without their reference).
+    """
+    experiment = RecordedExperiment.from_bag(bag_dir)
+    return write_report(experiment, run_dir, source=str(bag_dir))

@@ -1,0 +1,84 @@
+"""Test plants with known truth for the aimole_core tests (pure numpy, no ROS)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class LinearPlant:
+    """``x(n+1) = A x(n) + B u(n)`` from a fixed start, with known lifted matrix.
+
+    A lightly damped 2-mass chain: ``M = 4`` states, ``R = 2`` inputs, ``O = 2`` outputs.
+    """
+
+    def __init__(self, sample_time: float = 0.05) -> None:
+        ts = sample_time
+        k, c = 4.0, 0.8  # spring and damper between the masses and to ground
+        stiffness = np.array([[-2 * k, k], [k, -2 * k]])
+        damping = np.array([[-2 * c, c], [c, -2 * c]])
+        continuous = np.block([[np.zeros((2, 2)), np.eye(2)], [stiffness, damping]])
+        # exact zero-order-hold discretisation via the augmented matrix exponential
+        from scipy.linalg import expm
+
+        aug = np.zeros((6, 6))
+        aug[:4, :4] = continuous * ts
+        aug[2:4, 4:6] = np.eye(2) * ts
+        phi = expm(aug)
+        self.a, self.b = phi[:4, :4], phi[:4, 4:]
+        self.c = np.hstack([np.eye(2), np.zeros((2, 2))])
+        self.x0 = np.array([0.1, -0.05, 0.0, 0.0])
+
+    def run_trial(self, u: np.ndarray) -> np.ndarray:
+        x = np.empty((u.shape[0] + 1, 4))
+        x[0] = self.x0
+        for n in range(u.shape[0]):
+            x[n + 1] = self.a @ x[n] + self.b @ u[n]
+        return x
+
+    def lifted_matrix(self, num_samples: int) -> np.ndarray:
+        """``G[n O + o, k R + r] = (C A^(n-k) B)_or`` for ``k <= n``."""
+        o, r = self.c.shape[0], self.b.shape[1]
+        g = np.zeros((o * num_samples, r * num_samples))
+        markov = [self.c @ self.b]
+        power = np.eye(4)
+        for _ in range(1, num_samples):
+            power = power @ self.a
+            markov.append(self.c @ power @ self.b)
+        for n in range(num_samples):
+            for k in range(n + 1):
+                g[n * o:(n + 1) * o, k * r:(k + 1) * r] = markov[n - k]
+        return g
+
+
+class NonlinearPlant3:
+    """Three coupled damped pendulum-like joints: ``M = 6``, ``R = 3``, ``O = 3``.
+
+    ``ddq = -K sin(q) - D dq + T tanh(u) + coupling``, semi-implicit Euler with substeps.
+    """
+
+    def __init__(self, sample_time: float = 0.05) -> None:
+        self.ts = sample_time
+        self.c = np.hstack([np.eye(3), np.zeros((3, 3))])
+        self.x0 = np.array([0.2, -0.1, 0.05, 0.0, 0.0, 0.0])
+        self.coupling = np.array([[0.0, 0.6, 0.0], [0.4, 0.0, 0.5], [0.0, 0.3, 0.0]])
+
+    def run_trial(self, u: np.ndarray) -> np.ndarray:
+        x = np.empty((u.shape[0] + 1, 6))
+        x[0] = self.x0
+        q, dq = self.x0[:3].copy(), self.x0[3:].copy()
+        h = self.ts / 5
+        for n in range(u.shape[0]):
+            for _ in range(5):
+                ddq = (-3.0 * np.sin(q) - 1.2 * dq + 2.0 * np.tanh(u[n])
+                       + self.coupling @ np.sin(q - np.roll(q, 1)))
+                dq = dq + h * ddq
+                q = q + h * dq
+            x[n + 1] = np.concatenate([q, dq])
+        return x
+
+
+def single_blas_thread():
+    """Context limiting BLAS to one thread: on a loaded 2-core machine threads only contend."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")

@@ -1,0 +1,84 @@
+"""Test helper: a genuine learning bag written without the ROS stack.
+
+``aimole_core.AIMOLE`` learns on ``sim_scara.ScaraArm`` offline, and every message the nodes
+would exchange (learner configuration, reference, input trajectories, torque commands and joint
+states, trial results, progress) is built with :mod:`aimole_ros.conversions` and written with
+:class:`aimole_ros.bag_writer.BagWriter` in the order the nodes send them. The bag is therefore
+a real learning record whose inputs a correct offline re-run must reproduce.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+from aimole_core import AIMOLE
+from aimole_msgs.msg import LearningProgress
+from sensor_msgs.msg import JointState
+from sim_scara import JOINT_NAMES, ScaraArm, ScaraParams, reference_motions
+
+from aimole_ros import conversions, topics
+from aimole_ros.bag_writer import BagWriter
+from aimole_ros.task_space import TipErrorMeter
+
+SAMPLE_TIME = 0.025
+DURATION = 0.5  # 20 samples: a real learning run that takes seconds, not minutes
+START_NS = 1_765_000_000_000_000_000
+STEP_NS = 200_000  # 0.2 ms between consecutive messages
+
+
+def write_learning_bag(bag_dir: Path, references=("reach_and_inject",), trials: int = 4,
+                       mode: str | None = None, seed: int = 0) -> dict[str, list[float]]:
+    """Learn ``trials`` trials per reference offline and record them; return the learner's
+    normalised errors per reference."""
+    joints = tuple(JOINT_NAMES)
+    limits = np.array(ScaraParams().torque_limits)
+    config = conversions.LearnerConfig(mode, seed, (tuple(-limits), tuple(limits)), joints)
+    motions = reference_motions(sample_time=SAMPLE_TIME, duration=DURATION)
+    meter = TipErrorMeter.default()
+    output_matrix = conversions.joint_output_matrix(joints)
+    state_names = tuple(conversions.joint_state_names(joints))
+    errors: dict[str, list[float]] = {}
+    clock = [START_NS]
+
+    with BagWriter(bag_dir) as bag:
+        for topic, (msg_type, qos) in topics.EXPERIMENT_TOPICS.items():
+            bag.add_topic(topic, msg_type, qos)
+
+        def send(topic, message):
+            bag.write(topic, message, log_time_ns=clock[0])
+            clock[0] += STEP_NS
+
+        send(topics.LEARNER_CONFIG, conversions.learner_config_to_msg(config))
+        for name in references:
+            arm = ScaraArm(sample_time=SAMPLE_TIME, seed=seed)
+            reference = conversions.Reference(name, joints, SAMPLE_TIME, motions[name])
+            send(topics.REFERENCE, conversions.reference_to_msg(reference))
+            learner = AIMOLE(reference.positions, output_matrix, SAMPLE_TIME,
+                             input_limits=config.limits_array(), mode=mode, seed=seed)
+            for trial in range(trials):
+                inputs = learner.next_input()
+                send(topics.INPUT_TRAJECTORY, conversions.input_trajectory_to_msg(
+                    conversions.InputTrajectoryData(trial, name, joints, SAMPLE_TIME, inputs,
+                                                    learner.mode,
+                                                    conversions.PHASE_CODES[learner.phase])))
+                states = arm.run_trial(inputs)
+                for n in range(reference.num_samples):
+                    send(topics.EFFORT_COMMANDS, conversions.effort_command_msg(inputs[n]))
+                    send(topics.JOINT_STATES, JointState(
+                        name=list(joints), position=list(states[n + 1, :2]),
+                        velocity=list(states[n + 1, 2:]), effort=list(inputs[n])))
+                send(topics.TRIAL_RESULT, conversions.trial_result_to_msg(conversions.TrialData(
+                    trial, name, SAMPLE_TIME, joints, inputs, state_names, states)))
+                started = time.perf_counter()
+                learner.observe(inputs, states)
+                seconds = time.perf_counter() - started
+                rms, peak = meter.errors_mm(reference.positions, states[1:] @ output_matrix.T)
+                send(topics.PROGRESS, LearningProgress(
+                    trial_index=trial, reference_name=name,
+                    normalized_error=learner.normalized_errors[-1], tip_rms_mm=rms,
+                    tip_max_mm=peak, compute_time=seconds, mode=learner.mode,
+                    phase=conversions.PHASE_CODES[learner.phase]))
+            errors[name] = list(learner.normalized_errors)
+    return errors

@@ -1,0 +1,100 @@
+"""End-to-end learning with GP models: convergence, limits, replay, public attributes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aimole_core import AIMOLE, MODES, learn
+from core_plants import LinearPlant, NonlinearPlant3, single_blas_thread
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    with single_blas_thread():
+        yield
+
+
+def smooth_reference(num_samples, amplitudes, start):
+    s = np.arange(1, num_samples + 1) / num_samples
+    bump = np.sin(np.pi * s) ** 2
+    columns = [a * bump * np.cos(2 * np.pi * k * s / 2) for k, a in enumerate(amplitudes)]
+    return start + np.stack(columns, 1)
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_learning_with_gp_models_converges_on_a_linear_mimo_plant(mode):
+    plant = LinearPlant()
+    reference = smooth_reference(50, [0.3, -0.2], plant.c @ plant.x0)
+    result = learn(plant, reference, plant.c, 0.05, trials=10, mode=mode)
+    eps = result.normalized_errors
+    assert len(eps) == len(result.inputs) == len(result.outputs) == len(result.states) == 10
+    assert eps[0] == 1.0
+    limit = 0.05 if mode == "trust_region" else 0.5
+    assert eps[-1] < limit, eps
+    assert result.outputs[-1].shape == (50, 2) and result.states[-1].shape == (51, 4)
+
+
+def test_learning_converges_on_a_nonlinear_plant_with_three_inputs_and_outputs():
+    plant = NonlinearPlant3()
+    reference = smooth_reference(40, [0.5, -0.4, 0.3], plant.c @ plant.x0)
+    result = learn(plant, reference, plant.c, 0.05, trials=9, num_inputs=3)
+    eps = result.normalized_errors
+    assert result.inputs[0].shape == (40, 3)
+    assert eps[-1] < 0.05, eps
+    learning = [e for e, phase in zip(eps, result.phases) if phase == "learning"]
+    assert learning and min(learning) < 0.05
+
+
+def test_input_limits_are_never_exceeded():
+    plant = NonlinearPlant3()
+    reference = smooth_reference(30, [0.8, -0.6, 0.5], plant.c @ plant.x0)
+    low, high = np.array([-0.6, -0.5, -1.0]), np.array([0.6, 0.7, 0.2])
+    result = learn(plant, reference, plant.c, 0.05, trials=7, input_limits=(low, high))
+    stacked = np.array(result.inputs)
+    assert np.all(stacked >= low) and np.all(stacked <= high)
+    # the limits matter: the unconstrained task needs more input than they allow
+    assert np.isclose(stacked[-1], low).any() or np.isclose(stacked[-1], high).any()
+    assert result.normalized_errors[-1] < result.normalized_errors[0]
+
+
+def test_offline_replay_reproduces_every_proposed_input():
+    plant = NonlinearPlant3()
+    reference = smooth_reference(30, [0.4, -0.3, 0.2], plant.c @ plant.x0)
+    result = learn(plant, reference, plant.c, 0.05, trials=5, seed=3, num_inputs=3)
+    replay = AIMOLE(reference, plant.c, 0.05, seed=3, num_inputs=3)
+    for u, x in zip(result.inputs, result.states):
+        np.testing.assert_allclose(replay.next_input(), u, rtol=1e-12, atol=1e-14)
+        replay.observe(u, x)
+    np.testing.assert_allclose(replay.normalized_errors, result.normalized_errors, rtol=1e-12)
+
+
+def test_the_update_starts_from_the_applied_input_not_the_proposal():
+    plant = NonlinearPlant3()
+    t = np.arange(30)
+    reference = smooth_reference(30, [0.4, -0.3, 0.2], plant.c @ plant.x0)
+    learner = AIMOLE(reference, plant.c, 0.05, num_inputs=3)
+    while learner.phase == "probing":
+        u = learner.next_input()
+        learner.observe(u, plant.run_trial(u))
+    # apply something else whose outcome is exactly the reference: nothing left to learn
+    applied = 0.2 * np.stack([np.sin(t / 5.0), np.cos(t / 7.0), np.sin(t / 3.0)], 1)
+    x = plant.run_trial(applied)
+    learner.reference = x[1:] @ plant.c.T
+    learner.observe(applied, x)
+    np.testing.assert_allclose(learner.next_input(), applied, atol=1e-12)
+
+
+def test_public_attributes_describe_the_learner():
+    plant = LinearPlant()
+    reference = smooth_reference(30, [0.3, -0.2], plant.c @ plant.x0)
+    learner = AIMOLE(reference, plant.c, 0.05, mode="paper")
+    assert learner.mode == "paper" and learner.phase == "probing" and learner.num_trials == 0
+    assert AIMOLE(reference, plant.c, 0.05).mode == MODES[0]
+    assert learner.next_input().shape == (30, 2)
+    for _ in range(4):
+        u = learner.next_input()
+        learner.observe(u, plant.run_trial(u))
+    assert learner.num_trials == 4 == len(learner.normalized_errors)
+    assert learner.phase == "learning" and learner.last_update_seconds > 0.0
+    assert learner.noise_std.shape == (2,)

@@ -1,0 +1,94 @@
+"""``aimole experiment`` end to end: four node processes, DDS on loopback, a run folder.
+
+The command runs as a user runs it (``python -m aimole_ros.cli``, as the ``aimole`` console
+script does); the run folder is then checked with independent readers: ``rosbags`` opens the
+bag, and the summary must agree with the trial results in it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+
+from aimole_ros.experiment import experiment_environment
+
+REFERENCES = ("fast_small_circles", "reach_and_inject")
+TRIALS = 4
+# The shortest trials the motions allow (50 samples): a GP update on 100 samples took 10-150 s
+# on the 2-core CI machine, on 50 samples mostly under a second.
+DURATION = "0.5"
+
+
+def _aimole(*arguments: str, timeout: float) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "aimole_ros.cli", *arguments],
+        env=experiment_environment(), capture_output=True, text=True, timeout=timeout,
+    )
+
+
+def _processes_mentioning(text: str) -> list[str]:
+    """Command lines of live processes that contain ``text`` (our nodes carry the run folder)."""
+    found = []
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            command = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if text in command and int(pid) != os.getpid():
+            found.append(command)
+    return found
+
+
+def test_help_lists_the_subcommands_and_options():
+    top = _aimole("--help", timeout=60)
+    assert top.returncode == 0 and "experiment" in top.stdout and "replay" in top.stdout
+    experiment = _aimole("experiment", "--help", timeout=60)
+    for option in ("--references", "--trials", "--duration", "--mode", "--timing", "--seed", "--output"):
+        assert option in experiment.stdout
+
+
+@pytest.mark.timeout(300)
+def test_short_experiment_learns_and_writes_the_run_folder(tmp_path):
+    run_dir = tmp_path / "run"
+    completed = _aimole(
+        "experiment", "--references", *REFERENCES, "--trials", str(TRIALS), "--duration", DURATION,
+        "--output", str(run_dir), timeout=280,
+    )
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    assert str(run_dir.resolve()) in completed.stdout  # the folder is printed
+    assert not _processes_mentioning(str(run_dir)), "a node outlived the experiment"
+
+    for name in ("summary.json", "report.md", "bag/metadata.yaml"):
+        assert (run_dir / name).is_file(), name
+    assert len(list((run_dir / "bag").glob("*.mcap"))) == 1
+    assert len(list(run_dir.glob("*.png"))) >= 4
+
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert set(summary) == set(REFERENCES)
+    for name in REFERENCES:
+        errors = summary[name]["normalized_errors"]
+        assert len(errors) == TRIALS and len(summary[name]["tip_rms_mm"]) == TRIALS
+        assert len(summary[name]["tip_max_mm"]) == TRIALS and summary[name]["mode"]
+        assert errors[0] == 1.0 and errors[-1] < errors[0], f"{name}: eps did not fall: {errors}"
+
+    with AnyReader([run_dir / "bag"]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts["/aimole/trial_result"] == TRIALS * len(REFERENCES)
+    assert counts["/aimole/progress"] == TRIALS * len(REFERENCES)
+    assert counts["/aimole/input_trajectory"] == TRIALS * len(REFERENCES)
+    assert counts["/aimole/reference"] == len(REFERENCES)
+
+
+def test_a_failing_node_fails_the_experiment_and_stops_the_others(tmp_path):
+    run_dir = tmp_path / "run"
+    completed = _aimole("experiment", "--references", "no_such_motion", "--trials", "1",
+                        "--output", str(run_dir), timeout=120)
+    assert completed.returncode != 0
+    assert "trial_manager failed" in completed.stdout and "unknown references" in completed.stdout
+    assert not _processes_mentioning(str(run_dir)), "a node outlived the experiment"
