@@ -53,7 +53,7 @@ class LinearPlant:
 class NonlinearPlant3:
     """Three coupled damped pendulum-like joints: ``M = 6``, ``R = 3``, ``O = 3``.
 
-    ``ddq = -K sin(q) - D dq + T tanh(u) + coupling``, semi-implicit Euler with substeps.
+    ``ddq = -K sin(q) - D dq + 1.5 u + 0.5 sin(u) + coupling (monotone in u)``, semi-implicit Euler with substeps.
     """
 
     def __init__(self, sample_time: float = 0.05) -> None:
@@ -69,7 +69,7 @@ class NonlinearPlant3:
         h = self.ts / 5
         for n in range(u.shape[0]):
             for _ in range(5):
-                ddq = (-3.0 * np.sin(q) - 1.2 * dq + 2.0 * np.tanh(u[n])
+                ddq = (-3.0 * np.sin(q) - 1.2 * dq + 1.5 * u[n] + 0.5 * np.sin(u[n])
                        + self.coupling @ np.sin(q - np.roll(q, 1)))
                 dq = dq + h * ddq
                 q = q + h * dq

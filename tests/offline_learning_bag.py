@@ -53,8 +53,12 @@ def write_learning_bag(bag_dir: Path, references=("reach_and_inject",), trials: 
         send(topics.LEARNER_CONFIG, conversions.learner_config_to_msg(config))
         for name in references:
             arm = ScaraArm(sample_time=SAMPLE_TIME, seed=seed)
-            reference = conversions.Reference(name, joints, SAMPLE_TIME, motions[name])
-            send(topics.REFERENCE, conversions.reference_to_msg(reference))
+            reference_msg = conversions.reference_to_msg(
+                conversions.Reference(name, joints, SAMPLE_TIME, motions[name]))
+            send(topics.REFERENCE, reference_msg)
+            # The learner node sees the reference and the results as decoded messages; doing the
+            # same keeps this learner bit-identical to the node's (array layout included).
+            reference = conversions.reference_from_msg(reference_msg, joints)
             learner = AIMOLE(reference.positions, output_matrix, SAMPLE_TIME,
                              input_limits=config.limits_array(), mode=mode, seed=seed)
             for trial in range(trials):
@@ -69,10 +73,12 @@ def write_learning_bag(bag_dir: Path, references=("reach_and_inject",), trials: 
                     send(topics.JOINT_STATES, JointState(
                         name=list(joints), position=list(states[n + 1, :2]),
                         velocity=list(states[n + 1, 2:]), effort=list(inputs[n])))
-                send(topics.TRIAL_RESULT, conversions.trial_result_to_msg(conversions.TrialData(
-                    trial, name, SAMPLE_TIME, joints, inputs, state_names, states)))
+                result_msg = conversions.trial_result_to_msg(conversions.TrialData(
+                    trial, name, SAMPLE_TIME, joints, inputs, state_names, states))
+                send(topics.TRIAL_RESULT, result_msg)
+                received = conversions.trial_result_from_msg(result_msg, joints, state_names)
                 started = time.perf_counter()
-                learner.observe(inputs, states)
+                learner.observe(np.array(received.inputs), np.array(received.states))
                 seconds = time.perf_counter() - started
                 rms, peak = meter.errors_mm(reference.positions, states[1:] @ output_matrix.T)
                 send(topics.PROGRESS, LearningProgress(

@@ -19,6 +19,7 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 
+from aimole_msgs.msg import LearningProgress  # noqa: E402
 from offline_learning_bag import write_learning_bag  # noqa: E402
 
 from aimole_ros import cli, topics  # noqa: E402
@@ -42,21 +43,26 @@ def learning_bag(tmp_path_factory):
 
 
 def _copy_bag(source: Path, target: Path, edit) -> None:
-    """Rewrite a bag message by message, ``edit(topic, message)`` changing some in place."""
+    """Rewrite a bag message by message; ``edit(topic, message)`` may change a message in
+    place and returns False to end the copy after it."""
     bag = Bag(source)
     with BagWriter(target) as out:
         for name, info in bag.topics.items():
             out.add_topic(name, info.msg_type, info.offered_qos_profiles)
         for raw, message in bag.messages():
-            edit(raw.topic, message)
+            keep_going = edit(raw.topic, message)
             out.write(raw.topic, message, raw.log_time_ns, raw.publish_time_ns)
+            if keep_going is False:
+                break
 
 
 def test_replay_rebuilds_the_learning_table_and_plots(learning_bag, tmp_path, capsys):
     """From the bag alone: the table shows the learner's own normalised errors, the report
     files and plots are written."""
     bag_dir, learner_errors = learning_bag
-    assert learner_errors[-1] < learner_errors[0] or min(learner_errors[1:]) < 1.0
+    record = RecordedExperiment.from_bag(bag_dir).references["reach_and_inject"]
+    # A learning record: inputs from the model-based update, not only excitation probes.
+    assert [i.phase for i in record.inputs][-1] == LearningProgress.PHASE_LEARNING
     output = tmp_path / "replayed"
     assert cli.main(["replay", str(bag_dir), "--output", str(output)]) == 0
     printed = capsys.readouterr().out
@@ -65,7 +71,7 @@ def test_replay_rebuilds_the_learning_table_and_plots(learning_bag, tmp_path, ca
     summary = json.loads((output / "summary.json").read_text())
     np.testing.assert_allclose(summary["reach_and_inject"]["normalized_errors"], learner_errors,
                                rtol=1e-12)
-    progress = RecordedExperiment.from_bag(bag_dir).references["reach_and_inject"].progress
+    progress = record.progress
     np.testing.assert_allclose(summary["reach_and_inject"]["tip_rms_mm"],
                                [p.tip_rms_mm for p in progress], rtol=1e-9)
     assert summary["reach_and_inject"]["mode"] == progress[-1].mode
@@ -82,14 +88,17 @@ def test_verify_passes_on_the_genuine_bag_and_fails_on_a_tampered_one(learning_b
     assert result.max_deviation <= DEFAULT_TOLERANCE
 
     def tamper(topic, message):
-        if topic == topics.INPUT_TRAJECTORY and message.trial_index == TRIALS - 1:
+        # Alter one sample of the first model-based input; end the copy there (cheaper re-run).
+        if topic == topics.INPUT_TRAJECTORY and message.trial_index == 1:
             message.data[7] += TAMPER
+            return False
+        return True
 
     tampered = tmp_path / "tampered"
     _copy_bag(bag_dir, tampered, tamper)
     assert cli.main(["replay", str(tampered), "--verify", "--output", str(tmp_path / "t")]) == 1
     printed = capsys.readouterr().out
-    assert "FAIL" in printed and f"trial {TRIALS - 1}: input differs by 1.000e-02" in printed
+    assert "FAIL" in printed and "trial 1: input differs by 1.000e-02" in printed
 
 
 def test_publish_emits_every_message_on_loopback_at_the_recorded_pace(tmp_path):

@@ -38,7 +38,8 @@ ABORTED_DELTA = 0.5
 
 def _reference() -> conversions.Reference:
     alpha = 0.3 * np.sin(np.linspace(0.0, math.pi, N))
-    return conversions.Reference("arc", JOINTS, TS, np.column_stack([alpha, np.full(N, math.pi / 2)]))
+    positions = np.column_stack([alpha, np.full(N, math.pi / 2)])
+    return conversions.Reference("arc", JOINTS, TS, positions)
 
 
 def _trial(index: int, delta: float, aborted: bool = False) -> conversions.TrialData:

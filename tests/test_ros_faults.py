@@ -22,7 +22,6 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
 from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams, reference_motions
-from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from aimole_ros import topics
@@ -31,6 +30,7 @@ from aimole_ros.conversions import (
     MessageError,
     Reference,
     TrialData,
+    duration_from_seconds,
     input_trajectory_from_msg,
     input_trajectory_to_msg,
     joint_state_names,
@@ -40,7 +40,6 @@ from aimole_ros.conversions import (
     trial_result_from_msg,
     trial_result_to_msg,
 )
-from aimole_ros.conversions import duration_from_seconds
 from aimole_ros.safety import SafetyLimits, padded_states
 from ros_harness import NodeProcesses, Probe, wait_for_subscriber
 
@@ -171,6 +170,12 @@ def test_safety_limits_name_the_violation():
 
 
 # ---------------------------------------------------------------------- running nodes
+def _wait_for_log(probe: Probe, nodes: NodeProcesses, name: str, text: str, count: int) -> None:
+    """Wait until ``text`` appears ``count`` times in a node's log; fail if it appears more."""
+    probe.spin_until(lambda: nodes.log(name).count(text) >= count, 20.0)
+    assert nodes.log(name).count(text) == count, nodes.log(name)
+
+
 def test_learner_node_rejects_malformed_messages_without_an_update(tmp_path):
     with NodeProcesses(tmp_path) as nodes, Probe() as probe:
         nodes.start_node("learner", "aimole_ros.learner_node")
@@ -182,13 +187,14 @@ def test_learner_node_rejects_malformed_messages_without_an_update(tmp_path):
         wait_for_subscriber(probe, result_pub)
 
         bad_references = malformed_references()
-        for msg in bad_references.values():
+        for count, msg in enumerate(bad_references.values(), start=1):
             reference_pub.publish(msg)
-            probe.spin_for(0.2)  # transient-local keeps only the latest: send them one by one
+            # Transient-local keeps only the latest sample: send the next once this one is in.
+            _wait_for_log(probe, nodes, "learner", "rejected reference", count)
         bad_results = malformed_trial_results()
         for msg in bad_results.values():
             result_pub.publish(msg)  # before any reference: rejected too
-        probe.spin_for(1.0)
+        _wait_for_log(probe, nodes, "learner", "rejected trial result", len(bad_results))
         assert inputs == [] and progress == []
 
         reference = _reference()
@@ -203,11 +209,11 @@ def test_learner_node_rejects_malformed_messages_without_an_update(tmp_path):
         for msg in [*bad_results.values(), out_of_sequence, other_reference, too_short]:
             result_pub.publish(msg)
         reference_pub.publish(reference_to_msg(short))  # a changed motion under a known name
-        probe.spin_for(1.5)
+        _wait_for_log(probe, nodes, "learner", "rejected trial result", 2 * len(bad_results) + 3)
+        _wait_for_log(probe, nodes, "learner", "rejected reference", len(bad_references) + 1)
+        probe.spin_for(0.5)
         assert len(inputs) == 1 and progress == []
         log = nodes.log("learner")
-        assert log.count("rejected reference") == len(bad_references) + 1
-        assert log.count("rejected trial result") == 2 * len(bad_results) + 3
         assert "out of sequence" in log and "'other'" in log
         assert nodes.processes["learner"].poll() is None
 
@@ -238,19 +244,21 @@ def test_trial_manager_rejects_malformed_inputs_and_joint_states(tmp_path):
             "index beyond the trials": input_trajectory_to_msg(_input(4, name)),
             "wrong length for the reference": input_trajectory_to_msg(_input(0, name, np.zeros((30, 2)))),
         }
-        for case, msg in bad_inputs.items():
+        for count, (case, msg) in enumerate(bad_inputs.items(), start=1):
             if case in malformed_inputs():
                 msg.reference_name = name
             input_pub.publish(msg)
-            probe.spin_for(0.2)
+            _wait_for_log(probe, nodes, "trial_manager", "rejected input trajectory", count)
         bad_states = [
             JointState(name=["joint1", "wrist"], position=[0.0, 0.0], velocity=[0.0, 0.0]),
             JointState(name=["joint1", "joint2"], position=[0.0], velocity=[0.0, 0.0]),
             JointState(name=["joint1", "joint1"], position=[0.0, 0.0], velocity=[0.0, 0.0]),
         ]
+        wait_for_subscriber(probe, state_pub)
         for msg in bad_states:
             state_pub.publish(msg)
-        probe.spin_for(1.0)
+        _wait_for_log(probe, nodes, "trial_manager", "rejected joint state", len(bad_states))
+        probe.spin_for(0.5)
         assert results == [] and nodes.processes["trial_manager"].poll() is None
         log = nodes.log("trial_manager")
         assert log.count("rejected input trajectory") == len(bad_inputs)
@@ -285,14 +293,14 @@ def _read_bag(bag_dir):
 def test_killed_learner_makes_the_trial_manager_abort_safely(tmp_path):
     bag_dir = tmp_path / "bag"
     with NodeProcesses(tmp_path) as nodes, Probe("watcher") as probe:
-        results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
         nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
         nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
         learner = nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=6)
         nodes.start_node("trial_manager", "aimole_ros.trial_manager_node", references=["fast_small_circles"],
                     trials_per_reference=6, duration=DURATION, learner_timeout=6.0, recorder_node="recorder")
-        # After trial 1 the learner starts its first GP update: kill it while it thinks.
-        assert probe.spin_until(lambda: len(results) >= 2, 60.0), nodes.log("trial_manager")
+        # Kill the learner as soon as it has learned from trial 0 (a cheap probe trial), so no
+        # slow GP update is ever waited for: the abort can only come from the dead learner.
+        assert probe.spin_until(lambda: "trial 0: eps" in nodes.log("learner"), 60.0), nodes.log("learner")
         learner.send_signal(signal.SIGKILL)
         started = time.monotonic()
         assert nodes.wait("trial_manager", 30.0) == 1
@@ -305,10 +313,14 @@ def test_killed_learner_makes_the_trial_manager_abort_safely(tmp_path):
 
     bag = _read_bag(bag_dir)
     recorded = bag[topics.TRIAL_RESULT]
-    # Normally [0, 1, 2]; if the learner beat the kill by a trial, one more completed trial.
-    assert [m.trial_index for m in recorded] == list(range(len(recorded))) and len(recorded) >= 3
+    # [0, 1] or, if the learner sent the input for trial 1 before it died, [0, 1, 2].
+    assert [m.trial_index for m in recorded] == list(range(len(recorded))) and len(recorded) in (2, 3)
     assert [m.aborted for m in recorded] == [False] * (len(recorded) - 1) + [True]
     assert "learner silent" in recorded[-1].abort_reason
     assert list(bag[topics.EFFORT_COMMANDS][-1].data) == [0.0, 0.0]
-    assert len(bag[topics.EFFORT_COMMANDS]) >= 2 * COUNT + 1
-    assert len(bag[topics.JOINT_STATES]) >= 2 * (COUNT + 1)
+    completed = len(recorded) - 1
+    commands = bag[topics.EFFORT_COMMANDS]
+    # The completed trials' samples, then zero torque (at the abort, and again on exit).
+    assert completed * COUNT < len(commands) <= completed * COUNT + 2
+    assert all(list(c.data) == [0.0, 0.0] for c in commands[completed * COUNT:])
+    assert len(bag[topics.JOINT_STATES]) >= completed * (COUNT + 1)

@@ -164,8 +164,8 @@ class GPDynamicsModel:
 
         Parameters
         ----------
-        x : ndarray, shape (K, M)
-        u : ndarray, shape (K, R)
+        x, u : ndarray
+            Batch of states ``(K, M)`` and inputs ``(K, R)``, as for :meth:`step`.
 
         Returns
         -------

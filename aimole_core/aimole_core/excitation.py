@@ -11,7 +11,11 @@
    sample-to-sample changes of the output, the quantity the increment GPs learn from. Probing
    stops when every output's ratio reaches :data:`DETECTION_SNR`; otherwise ``sigma_I`` is
    scaled towards :data:`TARGET_SNR` assuming a linear response (at least x2, at most x100 per
-   trial). Probe trials are trials: they are observed, counted and used as GP training data.
+   trial). Probes are never made larger than the task: the scale-up is capped so the predicted
+   output excursion stays below :data:`RESPONSE_CAP` times the reference's own excursion from
+   the start, and probing stops once a probe reaches it (with very noisy sensors the ratio
+   target would otherwise demand motions larger than the reference). Probe trials are trials:
+   they are observed, counted and used as GP training data.
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ DETECTION_SNR = 3.0
 TARGET_SNR = 10.0
 #: Growth of ``sigma_I`` per probe, bounded so one bad estimate cannot explode the input.
 MIN_GROWTH, MAX_GROWTH = 2.0, 100.0
+#: Largest probe response as a fraction of the reference's RMS excursion from the start output.
+RESPONSE_CAP = 0.25
 #: Probing ends after this many probes even if the response stays weak (learning then starts).
 MAX_PROBES = 6
 #: First probe's standard deviation relative to the admissible half range (or absolute).
@@ -158,6 +164,7 @@ class ExcitationSearch:
         self.num_inputs = num_inputs
         self.sample_time = sample_time
         self.cutoff = significant_frequency(reference, sample_time)
+        self.reference = reference
         self.seed = seed
         self.probes_done = 0
         self.finished = False
@@ -212,12 +219,18 @@ class ExcitationSearch:
         new.last_snr = increment_snr(outputs, start_output, new.noise_std)
         new.probes_done = self.probes_done + 1
         worst = float(np.min(new.last_snr))
+        # output excursion of the probe against the task's own excursion (noise power removed)
+        excursion = np.mean((outputs - start_output) ** 2) - 2.0 * np.mean(new.noise_std**2)
+        response = np.sqrt(max(excursion, 0.0))
+        task = np.sqrt(np.mean((self.reference - start_output) ** 2))
+        room_to_cap = RESPONSE_CAP * task / max(response, float(np.sqrt(np.mean(new.noise_std**2))), 1e-300)
         saturated = bool(np.all(self.applied_std < self.scale))  # already at the input limits
-        if worst >= DETECTION_SNR or saturated or new.probes_done >= MAX_PROBES:
+        if (worst >= DETECTION_SNR or saturated or room_to_cap <= 1.0
+                or new.probes_done >= MAX_PROBES):
             new.finished = True
             new._next = None
             return new
         growth = MAX_GROWTH if worst <= 0.0 else float(np.clip(TARGET_SNR / worst, MIN_GROWTH, MAX_GROWTH))
-        new.scale = self.applied_std * growth
+        new.scale = self.applied_std * min(growth, room_to_cap)
         new._next = new._probe(new.scale)
         return new

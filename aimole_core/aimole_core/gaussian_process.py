@@ -41,6 +41,9 @@ from .validation import as_finite_array
 DEFAULT_LENGTH_SCALE_BOUNDS = (1e-2, 1e3)
 DEFAULT_SIGNAL_VARIANCE_BOUNDS = (1e-4, 1e6)
 DEFAULT_NOISE_VARIANCE_BOUNDS = (1e-6, 1e1)
+#: L-BFGS-B stops when the evidence improves by less than this relative amount per iteration
+#: (1e-7 of an evidence of ~1e3 is 1e-4 nats: far below what changes the model).
+EVIDENCE_FTOL = 1e-7
 
 
 @dataclass(frozen=True)
@@ -237,10 +240,8 @@ def optimise_hyperparameters(
 
     Parameters
     ----------
-    x : ndarray, shape (n, D)
-        Normalised inputs.
-    y : ndarray, shape (n,)
-        Normalised targets.
+    x, y : ndarray
+        Normalised inputs ``(n, D)`` and targets ``(n,)``, as for :func:`log_marginal_likelihood`.
     starts : sequence of ndarray
         Starting log-parameters (clipped into the bounds).
     bounds : ndarray, shape (D + 2, 2), optional
@@ -262,7 +263,7 @@ def optimise_hyperparameters(
     for start in starts:
         theta0 = np.clip(start, bounds[:, 0], bounds[:, 1])
         result = minimize(negative, theta0, jac=True, method="L-BFGS-B", bounds=bounds,
-                          options={"maxiter": 200})
+                          options={"maxiter": 200, "ftol": EVIDENCE_FTOL})
         if np.isfinite(result.fun) and -result.fun > best_value:
             best_theta, best_value = result.x, -float(result.fun)
     if best_theta is None:

@@ -31,7 +31,7 @@ from .excitation import ExcitationSearch
 from .norm_optimal import (autonomous_weights, bounded_norm_optimal_delta, norm_optimal_deltas,
                            within_limits)
 from .rollout import rollout_with_jacobian
-from .trust_region import trust_region_damping
+from .trust_region import TrialContext, trust_region_damping
 from .validation import (as_finite_array, check_shape, validate_input_limits, validate_mode,
                          validate_output_matrix, validate_reference, validate_sample_time)
 
@@ -145,8 +145,8 @@ def learning_update(
         damping = 1.0
         delta = norm_optimal_deltas(p, error, w_bar, s_bar, [damping])[0]
     else:
-        damping, delta, _ = trust_region_damping(model, x[0], u, measured, y_hat, reference,
-                                                 output_matrix, p, w_bar, s_bar, input_limits)
+        trial = TrialContext(model, x[0], u, measured, y_hat, reference, output_matrix, input_limits)
+        damping, delta, _ = trust_region_damping(trial, p, w_bar, s_bar)
     constrained = input_limits is not None and not within_limits(u + delta, input_limits)
     if constrained:
         # the same cost minimised inside the box, not the free step clipped

@@ -21,6 +21,7 @@ candidate: repeating a trial teaches the model nothing new.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Optional, Tuple
 
 import numpy as np
@@ -32,38 +33,50 @@ from .rollout import SteppableModel, output_variance, rollout
 DAMPINGS = 10.0 ** np.arange(-6.0, 1.01, 0.5)
 
 
-def expected_costs(
-    model: SteppableModel,
-    x0: np.ndarray,
-    u: np.ndarray,
-    measured_output: np.ndarray,
-    predicted_output: np.ndarray,
-    reference: np.ndarray,
-    output_matrix: np.ndarray,
-    w_bar: np.ndarray,
-    deltas: np.ndarray,
-    input_limits: Optional[Tuple[np.ndarray, np.ndarray]],
-) -> Tuple[np.ndarray, np.ndarray]:
-    """Expected weighted squared error of the next trial for each candidate step.
+@dataclass(frozen=True)
+class TrialContext:
+    """What the step selection knows about the current trial ``j``.
 
-    Parameters
+    Attributes
     ----------
     model : SteppableModel
+        GP dynamics trained on the last trials.
     x0 : ndarray, shape (M,)
+        Measured initial state.
     u : ndarray, shape (N, R)
-        Applied input of the current trial.
+        Applied input.
     measured_output : ndarray, shape (N, O)
         ``y_j``.
     predicted_output : ndarray, shape (N, O)
         GP roll-out ``y_hat(u_j)``.
     reference : ndarray, shape (N, O)
     output_matrix : ndarray, shape (O, M)
+    input_limits : (low, high) or None
+    """
+
+    model: SteppableModel
+    x0: np.ndarray
+    u: np.ndarray
+    measured_output: np.ndarray
+    predicted_output: np.ndarray
+    reference: np.ndarray
+    output_matrix: np.ndarray
+    input_limits: Optional[Tuple[np.ndarray, np.ndarray]]
+
+
+def expected_costs(trial: TrialContext, w_bar: np.ndarray, deltas: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Expected weighted squared error of the next trial for each candidate step.
+
+    Candidates that leave the input limits are judged at their projection into the limits
+    (the bounded step that is finally applied is close to it).
+
+    Parameters
+    ----------
+    trial : TrialContext
     w_bar : ndarray, shape (O,)
+        Output weights.
     deltas : ndarray, shape (K, N, R)
         Candidate steps.
-    input_limits : (low, high) or None
-        Candidates are judged at their projection into the limits (the bounded step that is
-        finally applied is close to it).
 
     Returns
     -------
@@ -71,36 +84,25 @@ def expected_costs(
     mean_part : ndarray, shape (K,)
         The squared-error part alone (without variance), for diagnostics.
     """
-    candidates = u[None] + deltas
-    if input_limits is not None:
-        candidates = np.clip(candidates, input_limits[0], input_limits[1])
-    states, a, _ = rollout(model, x0, candidates)
-    outputs = states[:, 1:] @ output_matrix.T
-    predicted_next = measured_output[None] + outputs - predicted_output[None]
-    mean_part = ((reference[None] - predicted_next) ** 2 * w_bar).sum((1, 2))
-    var = output_variance(model, states, candidates, a, output_matrix)
+    candidates = trial.u[None] + deltas
+    if trial.input_limits is not None:
+        candidates = np.clip(candidates, trial.input_limits[0], trial.input_limits[1])
+    states, a, _ = rollout(trial.model, trial.x0, candidates)
+    outputs = states[:, 1:] @ trial.output_matrix.T
+    predicted_next = trial.measured_output[None] + outputs - trial.predicted_output[None]
+    mean_part = ((trial.reference[None] - predicted_next) ** 2 * w_bar).sum((1, 2))
+    var = output_variance(trial.model, states, candidates, a, trial.output_matrix)
     return mean_part + (var * w_bar).sum((1, 2)), mean_part
 
 
 def trust_region_damping(
-    model: SteppableModel,
-    x0: np.ndarray,
-    u: np.ndarray,
-    measured_output: np.ndarray,
-    predicted_output: np.ndarray,
-    reference: np.ndarray,
-    output_matrix: np.ndarray,
-    p: np.ndarray,
-    w_bar: np.ndarray,
-    s_bar: np.ndarray,
-    input_limits: Optional[Tuple[np.ndarray, np.ndarray]],
+    trial: TrialContext, p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray
 ) -> Tuple[float, np.ndarray, np.ndarray]:
     """Damping with the smallest expected next-trial error, and its unconstrained step.
 
     Parameters
     ----------
-    model, x0, u, measured_output, predicted_output, reference, output_matrix, input_limits
-        See :func:`expected_costs`.
+    trial : TrialContext
     p : ndarray, shape (O N, R N)
         Lifted Jacobian at ``u``.
     w_bar, s_bar : ndarray
@@ -113,9 +115,8 @@ def trust_region_damping(
         Unconstrained step for that damping.
     costs : ndarray, shape (len(DAMPINGS),)
     """
-    error = reference - measured_output
+    error = trial.reference - trial.measured_output
     deltas = norm_optimal_deltas(p, error, w_bar, s_bar, DAMPINGS)
-    costs, _ = expected_costs(model, x0, u, measured_output, predicted_output, reference,
-                              output_matrix, w_bar, deltas, input_limits)
+    costs, _ = expected_costs(trial, w_bar, deltas)
     best = int(np.argmin(costs))
     return float(DAMPINGS[best]), deltas[best], costs

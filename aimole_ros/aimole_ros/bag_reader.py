@@ -60,7 +60,8 @@ def _mcap_path(bag: Path) -> Path:
             return bag / files[0]
     candidates = sorted(bag.glob("*.mcap"))
     if len(candidates) != 1:
-        raise FileNotFoundError(f"expected exactly one .mcap file in {bag}, found {len(candidates)}")
+        raise FileNotFoundError(
+            f"expected exactly one .mcap file in {bag}, found {len(candidates)}")
     return candidates[0]
 
 

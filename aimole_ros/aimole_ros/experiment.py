@@ -35,6 +35,7 @@ from aimole_core import MODES
 from aimole_msgs.msg import LearningProgress, TrialResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from rich import box
 from rich.console import Console
 from rich.live import Live
 from rich.table import Table
@@ -194,8 +195,9 @@ class ProgressTable:
             self.aborts.append(msg)
 
     def render(self) -> Table:
-        table = Table(title="AI-MOLE experiment")
-        for column in ("reference", "trial", "eps", "tip RMS [mm]", "tip max [mm]", "learner [s]", "phase"):
+        table = Table(title="AI-MOLE experiment (eps: normalised error; tip error in mm; learner time in s)",
+                      box=box.SIMPLE_HEAD)
+        for column in ("reference", "trial", "eps", "tip RMS", "tip max", "learner", "phase"):
             table.add_column(column, justify="left" if column == "reference" else "right", no_wrap=True)
         for row in self.rows:
             table.add_row(
@@ -270,6 +272,7 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
         rclpy.try_shutdown(context=context)
         signal.signal(signal.SIGTERM, previous_sigterm)
     wall_time = time.monotonic() - started
+    console.print()
     for msg in progress.aborts:
         console.print(f"[red]{msg.reference_name} trial {msg.trial_index + 1} aborted:[/red] {msg.abort_reason}",
                       soft_wrap=True)
@@ -286,7 +289,7 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
         except (ValueError, OSError) as error:
             console.print(f"[red]could not write the report: {error}")
             failure = failure or ("report", 1)
-    console.print(f"run folder: {run_dir.resolve()}  (wall time {wall_time:.1f} s)")
+    console.print(f"run folder: {run_dir.resolve()}  (wall time {time.monotonic() - started:.1f} s)")
     return 0 if failure is None else (failure[1] or 1)
 
 

@@ -10,12 +10,14 @@ Without any node running, the bag alone gives:
   each input it proposes is compared with the recorded ``InputTrajectory`` for that trial. It
   passes when every recorded input is reproduced within ``--tolerance`` (N m, max abs);
 - ``--publish``: every recorded message republished on its topic with its recorded QoS at the
-  recorded pace (``--rate`` scales it), like ``ros2 bag play``, on this machine's DDS.
+  recorded pace (``--rate`` scales it), like ``ros2 bag play``; DDS discovery stays on the
+  loopback interface unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -65,7 +67,10 @@ def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
                      reference.sample_time, input_limits=config.limits_array(),
                      mode=config.mode, seed=config.seed)
     proposed = {0: (learner.next_input(), learner.mode)}
+    last_recorded = max((data.trial_index for data in record.inputs), default=0)
     for trial in record.trials:
+        if trial.trial_index >= last_recorded:
+            break  # what it would propose next was not recorded: nothing to compare
         # The learner node learns only from the trial it waits for, run to the end.
         if trial.aborted or trial.trial_index != learner.num_trials:
             continue
@@ -148,6 +153,8 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0) -> int:
     """
     if not rate > 0.0:
         raise ValueError(f"rate must be positive, got {rate}")
+    # Network rule: DDS stays on this machine unless the user chose otherwise (a real rig).
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     import rclpy
 
     from aimole_ros.message_definitions import message_class
@@ -220,7 +227,11 @@ def run(arguments: argparse.Namespace) -> int:
         console.print("[yellow]the MCAP file has no summary (cut short): reading what is there")
     status = 0
     if not arguments.publish_only:
-        experiment = RecordedExperiment.from_bag(bag)
+        try:
+            experiment = RecordedExperiment.from_bag(bag)
+        except ValueError as error:
+            console.print(f"[red]{error}")
+            return 2
         for line in experiment.rejected:
             console.print(f"[yellow]rejected: {line}")
         metrics = experiment_metrics(experiment)
