@@ -2,41 +2,51 @@
 
 For every reference motion and seed (default simulator, measurement noise on) it runs
 
-* AI-MOLE in paper mode and in the improved (default) mode, probe trials counted;
+* AI-MOLE in the improved (default, ``trust_region``) mode and in paper mode, probes counted;
 * the limit: norm-optimal ILC with the plant's true linearisation, same weights, started from
-  the same first input as AI-MOLE;
+  the same first input as AI-MOLE (its first probe);
 * PD-type ILC with a zero-phase Q-filter, gains grid-searched per reference (on seed 0);
-* PD feedback (joint_trajectory_controller in effort mode), gains grid-searched per reference;
+* PD feedback (joint_trajectory_controller in effort mode), gains tuned joint by joint on a
+  grid per reference (on seed 0);
 
-and prints one table (median and worst over seeds) and writes a plot of all learning curves and
-a JSON file with every figure. ``--sweep`` runs the robustness variants with the same defaults.
+prints one table (median and worst over seeds) with the wall time of every job, writes a plot of
+all learning curves and a JSON file with every figure and, for AI-MOLE, per-trial diagnostics
+(probe count, damping ``lambda``, input-limit activity, GP prediction error, hyperparameters at
+their bounds, saturated samples). ``--sweep`` runs the robustness variants (AI-MOLE default mode).
 
-Usage::
+Usage (from the repository root)::
 
-    python benchmarks/learning.py                       # 3 references x 5 seeds, all methods
-    python benchmarks/learning.py --sweep               # robustness sweep (improved mode)
-    python benchmarks/learning.py --seeds 1 --methods aimole
+    PYTHONPATH=aimole_core:sim_scara:benchmarks .venv/bin/python benchmarks/learning.py
+    ... benchmarks/learning.py --seeds 1 --methods aimole paper --references reach_and_inject
+    ... benchmarks/learning.py --sweep --seeds 1
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
-import sys
-import time
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
-from pathlib import Path
 
-import numpy as np
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one BLAS thread per worker: set before numpy loads
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor, as_completed  # noqa: E402
+from dataclasses import asdict, dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from aimole_core import AIMOLE, learn  # noqa: E402
-from baselines import (Run, normalized_errors, pd_type_ilc, true_model_ilc,  # noqa: E402
-                       tune_pd_feedback, tune_pd_type_ilc)
+from aimole_core import AIMOLE  # noqa: E402
+from aimole_core.gaussian_process import default_bounds  # noqa: E402
+from aimole_core.rollout import rollout  # noqa: E402
+from baselines import (PdIlcGains, normalized_errors, pd_feedback, pd_type_ilc,  # noqa: E402
+                       true_model_ilc, tune_pd_feedback, tune_pd_type_ilc)
 from sim_scara import ScaraArm, ScaraParams, forward_kinematics, reference_motions  # noqa: E402
+from sim_scara.measurement import DEFAULT_ANGLE_NOISE  # noqa: E402
 
 SAMPLE_TIME = 0.01
 TRIALS = 15
@@ -48,6 +58,8 @@ LABELS = {
     "pd_ilc": "PD-type ILC, tuned gains",
     "pd_feedback": "PD feedback, tuned gains",
 }
+#: A hyperparameter within this distance (in log units) of a bound counts as "at the bound".
+AT_BOUND_LOG = 1e-3
 
 
 @dataclass(frozen=True)
@@ -60,8 +72,8 @@ class Variant:
     duration: float | None = None
 
 
-def variants() -> list[Variant]:
-    """The default plant and the robustness variants of the sweep."""
+def variants() -> list:
+    """The default plant and the robustness variants of the sweep (issue 6)."""
     base = ScaraParams()
     return [
         Variant("default", base),
@@ -70,35 +82,37 @@ def variants() -> list[Variant]:
             viscous_friction=tuple(2 * f for f in base.viscous_friction),
             coulomb_friction=tuple(2 * f for f in base.coulomb_friction))),
         Variant("noise x5", base, noise_scale=5.0),
-        Variant("backlash + elastic load", base.replace(backlash=2e-4, elastic_payload=True)),
+        Variant("backlash + elastic load", base.replace(backlash=5e-4, elastic_payload=True)),
         Variant("1 s trials", base, duration=1.0),
         Variant("6 s trials", base, duration=6.0),
     ]
 
 
 def make_arm(variant: Variant, seed: int) -> ScaraArm:
-    """Fresh simulated arm of a variant; noise default scaled by the variant."""
-    from sim_scara.measurement import DEFAULT_ANGLE_NOISE
-
+    """Fresh simulated arm of a variant (measurement noise scaled by the variant)."""
     return ScaraArm(variant.params, SAMPLE_TIME, noise_std=variant.noise_scale * DEFAULT_ANGLE_NOISE,
                     seed=seed)
 
 
-def torque_box(params: ScaraParams) -> tuple[np.ndarray, np.ndarray]:
+def reference_of(variant: Variant, reference_name: str) -> np.ndarray:
+    """The named reference motion for the variant's trial length."""
+    return reference_motions(SAMPLE_TIME, variant.duration)[reference_name]
+
+
+def torque_box(params: ScaraParams) -> tuple:
     """The motors' torque limits as the learner's input limits."""
     limits = np.asarray(params.torque_limits)
     return -limits, limits
 
 
 def tip_errors_mm(output: np.ndarray, reference: np.ndarray, params: ScaraParams) -> np.ndarray:
-    """Needle-tip position error per sample (mm)."""
+    """Needle-tip position error per sample (mm), rigid-arm forward kinematics."""
     difference = forward_kinematics(output, params) - forward_kinematics(reference, params)
     return 1e3 * np.linalg.norm(difference, axis=1)
 
 
-def summarise(eps: np.ndarray, output: np.ndarray, reference: np.ndarray,
-              params: ScaraParams) -> dict:
-    """Figures of one learning run (trial numbers are 1-based, ``None`` if never reached)."""
+def summarise(eps: np.ndarray, output: np.ndarray, reference: np.ndarray, params: ScaraParams) -> dict:
+    """Figures of one learning run (trial numbers 1-based, ``None`` if never reached)."""
     def first(threshold: float):
         hits = np.flatnonzero(eps <= threshold)
         return int(hits[0]) + 1 if hits.size else None
@@ -118,190 +132,276 @@ def summarise(eps: np.ndarray, output: np.ndarray, reference: np.ndarray,
     }
 
 
+def hyperparameters_at_bounds(model) -> list:
+    """Per state GP: names of the log-hyperparameters sitting at a bound."""
+    flagged = []
+    for gp in model.gps:
+        theta = gp.hyperparameters.to_log()
+        bounds = default_bounds(theta.size - 2) if gp.bounds is None else np.asarray(gp.bounds)
+        names = [f"l{i}" for i in range(theta.size - 2)] + ["signal", "noise"]
+        at = (theta - bounds[:, 0] < AT_BOUND_LOG) | (bounds[:, 1] - theta < AT_BOUND_LOG)
+        flagged.append([name + ("_low" if theta[i] - bounds[i, 0] < AT_BOUND_LOG else "_high")
+                        for i, name in enumerate(names) if at[i]])
+    return flagged
+
+
 def run_aimole(variant: Variant, reference_name: str, seed: int, mode: str | None) -> dict:
-    """One AI-MOLE learning run."""
-    reference = reference_motions(SAMPLE_TIME, variant.duration)[reference_name]
+    """One AI-MOLE run (the loop of ``aimole_core.learn``) with per-trial diagnostics."""
+    reference = reference_of(variant, reference_name)
     arm = make_arm(variant, seed)
-    start = time.perf_counter()
-    result = learn(arm, reference, arm.output_matrix, SAMPLE_TIME, trials=TRIALS,
-                   input_limits=torque_box(variant.params), mode=mode, seed=seed)
-    figures = summarise(np.asarray(result.normalized_errors), result.outputs[-1], reference,
-                        variant.params)
-    figures["wall_s"] = time.perf_counter() - start
-    figures["mode"] = result.mode
+    learner = AIMOLE(reference, arm.output_matrix, SAMPLE_TIME,
+                     input_limits=torque_box(variant.params), mode=mode, seed=seed)
+    outputs, diagnostics, predicted_next = [], [], None
+    for trial in range(TRIALS):
+        u = learner.next_input()
+        phase = learner.phase
+        x = arm.run_trial(u)
+        outputs.append(learner.output_of(x))
+        error_norm = float(np.linalg.norm(reference - outputs[-1]))
+        record = {"trial": trial + 1, "phase": phase, "saturated_samples": arm.saturation_count,
+                  "u_peak": np.abs(u).max(0).tolist(), "error_norm": error_norm}
+        if predicted_next is not None:
+            # what the model that chose this input expected its error to be
+            record["predicted_error_norm"] = float(np.linalg.norm(reference - predicted_next))
+        learner.observe(u, x)
+        report, predicted_next = learner.last_report, None
+        if learner.phase == "learning" and report is not None and trial < TRIALS - 1:
+            u_next = learner.next_input()
+            states, _, _ = rollout(learner.model, x[0], u_next[None])
+            # the learner's own prediction rule: measured output plus the model's change
+            predicted_next = (outputs[-1] + states[0, 1:] @ arm.output_matrix.T
+                              - report.predicted_output)
+            record.update(
+                damping_next=report.damping, constrained_next=report.constrained,
+                step_norm=float(np.linalg.norm(u_next - u)),
+                fit_s=report.seconds.get("fit"),
+                model_error_ratio=float(np.linalg.norm(report.predicted_output - outputs[-1])
+                                        / error_norm),
+                gp_noise_variance=learner.model.noise_variances.tolist(),
+                at_bounds=hyperparameters_at_bounds(learner.model))
+        diagnostics.append(record)
+    eps = np.asarray(learner.normalized_errors)
+    figures = summarise(eps, outputs[-1], reference, variant.params)
+    figures["probes"] = sum(d["phase"] == "probing" for d in diagnostics)
+    figures["trials"] = diagnostics
+    figures["mode"] = learner.mode
     return figures
 
 
 def first_aimole_input(reference: np.ndarray, params: ScaraParams, seed: int) -> np.ndarray:
-    """The first input AI-MOLE applies (its first probe), for a fair start of the limit."""
+    """The first input AI-MOLE applies (its first probe): the fair start for the limit."""
     return AIMOLE(reference, ScaraArm(params).output_matrix, SAMPLE_TIME,
                   input_limits=torque_box(params), seed=seed).next_input()
 
 
 def run_true_model(variant: Variant, reference_name: str, seed: int) -> dict:
     """Norm-optimal ILC with the true plant linearisation, started from AI-MOLE's first probe."""
-    reference = reference_motions(SAMPLE_TIME, variant.duration)[reference_name]
+    reference = reference_of(variant, reference_name)
     arm = make_arm(variant, seed)
     u0 = first_aimole_input(reference, variant.params, seed)
     run = true_model_ilc(arm, reference, TRIALS, torque_box(variant.params), initial_input=u0)
-    return summarise(normalized_errors(run, reference), run.outputs[-1], reference, variant.params)
+    return summarise(normalized_errors(run.outputs, reference), run.outputs[-1], reference,
+                     variant.params)
 
 
-def run_pd_ilc(variant: Variant, reference_name: str, seed: int, gains) -> dict:
+def run_pd_ilc(variant: Variant, reference_name: str, seed: int, gains: PdIlcGains) -> dict:
     """PD-type ILC with gains tuned beforehand (on seed 0)."""
-    reference = reference_motions(SAMPLE_TIME, variant.duration)[reference_name]
+    reference = reference_of(variant, reference_name)
     arm = make_arm(variant, seed)
-    gain = gains.gain_scale * np.asarray(variant.params.torque_limits)
-    run: Run = pd_type_ilc(arm, reference, TRIALS, gain, gains.derivative_time, gains.cutoff_hz)
-    eps = normalized_errors(run, reference)
-    figures = summarise(eps, run.outputs[-1], reference, variant.params)
-    figures["gains"] = gains.__dict__
+    limits = np.asarray(variant.params.torque_limits)
+    run = pd_type_ilc(arm, reference, TRIALS, gains.gain_scale * limits, gains,
+                      torque_box(variant.params))
+    figures = summarise(normalized_errors(run.outputs, reference), run.outputs[-1], reference,
+                        variant.params)
+    figures["gains"] = asdict(gains)
     return figures
 
 
-def tune_pd_ilc_for(variant: Variant, reference_name: str):
-    """Grid-search the PD-type ILC gains for one reference (seed 0)."""
-    reference = reference_motions(SAMPLE_TIME, variant.duration)[reference_name]
-    gains, _ = tune_pd_type_ilc(lambda: make_arm(variant, 0), reference, TRIALS)
-    return gains
+def run_pd_feedback(variant: Variant, reference_name: str, seed: int, gains: tuple) -> dict:
+    """PD feedback tracking with the gains tuned beforehand (on seed 0); one trial, no learning.
 
-
-def run_pd_feedback(variant: Variant, reference_name: str, seed: int) -> dict:
-    """PD feedback tracking with the best grid gains (tuned on this seed's plant)."""
-    reference = reference_motions(SAMPLE_TIME, variant.duration)[reference_name]
-    (scale, derivative_time), output = tune_pd_feedback(lambda: make_arm(variant, seed), reference)
-    rest = np.linalg.norm(reference - np.asarray(reference[0]))  # error of an arm left at rest
+    Its ``eps`` is ``||r - y|| / ||r - r[0]||``: the error relative to an arm left at rest,
+    which is what AI-MOLE's first (small probe) trial measures.
+    """
+    reference = reference_of(variant, reference_name)
+    stiffness, damping = (np.asarray(g) for g in gains)
+    output = pd_feedback(make_arm(variant, seed), reference, stiffness, damping)
+    rest = np.linalg.norm(reference - reference[0])
     eps = np.array([np.linalg.norm(reference - output) / rest])
     figures = summarise(eps, output, reference, variant.params)
-    figures["gains"] = {"stiffness_scale": scale, "derivative_time": derivative_time}
+    figures["gains"] = {"stiffness": stiffness.tolist(), "damping": damping.tolist()}
     return figures
 
 
-def _job(job: tuple) -> tuple:
-    method, variant, reference_name, seed, extra = job
-    if method == "aimole":
-        return job[:4], run_aimole(variant, reference_name, seed, None)
-    if method == "paper":
-        return job[:4], run_aimole(variant, reference_name, seed, "paper")
-    if method == "true_model":
-        return job[:4], run_true_model(variant, reference_name, seed)
+def tune_job(method: str, variant: Variant, reference_name: str):
+    """Grid-search a baseline's gains for one reference on seed 0's plant."""
+    reference = reference_of(variant, reference_name)
     if method == "pd_ilc":
-        return job[:4], run_pd_ilc(variant, reference_name, seed, extra)
-    if method == "pd_feedback":
-        return job[:4], run_pd_feedback(variant, reference_name, seed)
-    raise ValueError(f"unknown method {method!r}")
+        gains, _ = tune_pd_type_ilc(lambda: make_arm(variant, 0), reference, TRIALS,
+                                    np.asarray(variant.params.torque_limits),
+                                    input_limits=torque_box(variant.params))
+        return gains
+    stiffness, damping, _ = tune_pd_feedback(lambda: make_arm(variant, 0), reference)
+    return stiffness.tolist(), damping.tolist()
 
 
-def _fmt(values: list, worst) -> str:
-    """'median / worst' of a figure over seeds; '-' where a run never reached it."""
+def run_job(method: str, variant: Variant, reference_name: str, seed: int, tuned) -> dict:
+    """One (method, variant, reference, seed) run, timed."""
+    start = time.perf_counter()
+    if method in ("aimole", "paper"):
+        figures = run_aimole(variant, reference_name, seed, None if method == "aimole" else "paper")
+    elif method == "true_model":
+        figures = run_true_model(variant, reference_name, seed)
+    elif method == "pd_ilc":
+        figures = run_pd_ilc(variant, reference_name, seed, tuned)
+    elif method == "pd_feedback":
+        figures = run_pd_feedback(variant, reference_name, seed, tuned)
+    else:
+        raise ValueError(f"unknown method {method!r}")
+    figures["wall_s"] = time.perf_counter() - start
+    return figures
+
+
+def _fmt(values: list) -> str:
+    """'median / worst' of a figure over seeds; 'never' where a run did not reach it."""
     present = [v for v in values if v is not None]
     if not present:
-        return "-"
-    if len(present) < len(values):
-        return f"{np.median(present):.3g} / never"
-    return f"{np.median(present):.3g} / {worst(present):.3g}"
+        return "never"
+    worst = "never" if len(present) < len(values) else f"{max(present):.3g}"
+    return f"{np.median(present):.3g} / {worst}"
 
 
-COLUMNS = (("to_0.2", max), ("to_0.02", max), ("eps5", max), ("eps10", max), ("eps15", max),
-           ("tip_rms_mm", max), ("tip_max_mm", max), ("non_monotonic", max))
+COLUMNS = ("to_0.2", "to_0.02", "eps5", "eps10", "eps15", "tip_rms_mm", "tip_max_mm",
+           "non_monotonic")
 
 
 def table(results: dict, variant_name: str, methods, references) -> str:
-    """Markdown table, median / worst over seeds."""
-    header = ("| method | reference | trials to eps<=0.2 | trials to eps<=0.02 | eps@5 | eps@10 "
-              "| eps@15 | tip RMS mm @15 | tip max mm @15 | non-monotonic steps |")
-    lines = [header, "|" + "---|" * 10]
+    """Markdown table, median / worst over seeds, with the mean wall time per run."""
+    header = ("| method | reference | seeds | trials to eps<=0.2 | trials to eps<=0.02 | eps@5 "
+              "| eps@10 | eps@15 | tip RMS mm @15 | tip max mm @15 | non-monotonic steps "
+              "| probes | wall s/run |")
+    lines = [header, "|" + "---|" * 13]
     for method in methods:
         for reference_name in references:
-            runs = [r for (m, v, ref, _), r in results.items()
+            runs = [r for (m, v, ref, _), r in sorted(results.items())
                     if m == method and v == variant_name and ref == reference_name]
             if not runs:
                 continue
-            cells = [_fmt([r[key] for r in runs], worst) for key, worst in COLUMNS]
-            if method == "pd_feedback":  # a single tracking figure, no trials
+            cells = [_fmt([r[key] for r in runs]) for key in COLUMNS]
+            if method == "pd_feedback":  # one tracking figure, no trials: eps shown under @15
                 cells = ["-", "-", "-", "-", cells[4], cells[5], cells[6], "-"]
-            lines.append(f"| {LABELS[method]} | {reference_name} | " + " | ".join(cells) + " |")
+            probes = _fmt([r["probes"] for r in runs]) if "probes" in runs[0] else "-"
+            wall = f"{np.mean([r['wall_s'] for r in runs]):.0f}"
+            lines.append(f"| {LABELS[method]} | {reference_name} | {len(runs)} | "
+                         + " | ".join(cells) + f" | {probes} | {wall} |")
     return "\n".join(lines)
 
 
-def plot_curves(results: dict, variant_name: str, methods, references, path: Path) -> None:
-    """All learning curves (log axis), one panel per reference."""
+def plot_curves(results: dict, variant_names, methods, references, path: Path) -> None:
+    """All learning curves (log axis), one row per variant, one panel per reference."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     colours = dict(zip(METHODS, ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")))
-    fig, axes = plt.subplots(1, len(references), figsize=(5 * len(references), 4), squeeze=False)
-    for ax, reference_name in zip(axes[0], references):
-        for method in methods:
-            runs = [r for (m, v, ref, _), r in results.items()
-                    if m == method and v == variant_name and ref == reference_name]
-            for i, run in enumerate(runs):
-                eps = run["eps"]
-                label = LABELS[method] if i == 0 else None
-                if method == "pd_feedback":
-                    ax.axhline(eps[0], color=colours[method], ls="--", lw=1, label=label)
-                else:
-                    ax.semilogy(np.arange(1, len(eps) + 1), eps, color=colours[method], lw=1,
-                                alpha=0.8, label=label, marker=".")
-        ax.axhline(0.2, color="grey", lw=0.5)
-        ax.axhline(0.02, color="grey", lw=0.5)
-        ax.set_title(f"{reference_name} ({variant_name})")
-        ax.set_xlabel("trial")
-        ax.set_ylabel("normalised error eps")
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0][0].legend(fontsize=8)
+    fig, axes = plt.subplots(len(variant_names), len(references),
+                             figsize=(5 * len(references), 3.6 * len(variant_names)),
+                             squeeze=False)
+    for row, variant_name in zip(axes, variant_names):
+        for ax, reference_name in zip(row, references):
+            for method in methods:
+                runs = [r for (m, v, ref, _), r in sorted(results.items())
+                        if m == method and v == variant_name and ref == reference_name]
+                for i, run in enumerate(runs):
+                    eps = run["eps"]
+                    label = LABELS[method] if i == 0 else None
+                    if method == "pd_feedback":
+                        ax.axhline(eps[0], color=colours[method], ls="--", lw=1, label=label)
+                    else:
+                        ax.semilogy(np.arange(1, len(eps) + 1), eps, color=colours[method],
+                                    lw=1, alpha=0.8, label=label, marker=".")
+            ax.axhline(0.2, color="grey", lw=0.5)
+            ax.axhline(0.02, color="grey", lw=0.5)
+            ax.set_yscale("log")
+            ax.set_title(f"{reference_name} ({variant_name})", fontsize=9)
+            ax.set_xlabel("trial")
+            ax.set_ylabel("normalised error eps")
+            ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
 def main(argv=None) -> int:
+    """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, default=5, help="seeds per reference (default 5)")
-    parser.add_argument("--references", nargs="+", default=None, help="default: all three")
+    parser.add_argument("--seeds", type=int, default=5, help="seeds 0..S-1 per reference (5)")
+    parser.add_argument("--references", nargs="+", default=None,
+                        choices=list(reference_motions(SAMPLE_TIME)), help="default: all three")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     parser.add_argument("--sweep", action="store_true",
-                        help="robustness sweep: every variant, AI-MOLE default mode only")
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+                        help="robustness variants (not the default plant), AI-MOLE default mode")
+    parser.add_argument("--variants", nargs="+", default=None,
+                        help="with --sweep: names of the variants to run (default: all)")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes (2)")
     parser.add_argument("--output", type=Path, default=Path("docs/benchmarks"))
+    parser.add_argument("--tag", default=None, help="file stem (default: learning / sweep)")
     args = parser.parse_args(argv)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")  # one BLAS thread per worker process
+    if args.seeds < 1 or args.workers < 1:
+        parser.error("--seeds and --workers must be positive")
 
     references = args.references or list(reference_motions(SAMPLE_TIME))
-    chosen_variants = variants() if args.sweep else variants()[:1]
-    methods = ["aimole"] if args.sweep else args.methods
+    if args.sweep:
+        chosen = [v for v in variants()[1:] if args.variants is None or v.name in args.variants]
+        if not chosen:
+            parser.error(f"no variant among {[v.name for v in variants()[1:]]}")
+        methods = ["aimole"]
+    else:
+        chosen, methods = variants()[:1], args.methods
     seeds = range(args.seeds)
     args.output.mkdir(parents=True, exist_ok=True)
-
-    tuned = {}
-    if "pd_ilc" in methods:
-        print("tuning PD-type ILC gains by grid search (seed 0) ...", flush=True)
-        for reference_name in references:
-            tuned[reference_name] = tune_pd_ilc_for(chosen_variants[0], reference_name)
-            print(f"  {reference_name}: {tuned[reference_name]}", flush=True)
-    jobs = [(m, v, ref, s, tuned.get(ref)) for v in chosen_variants for ref in references
-            for m in methods for s in seeds]
-    results = {}
     start = time.perf_counter()
+    results, tuned = {}, {}
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        for done, (key, figures) in enumerate(pool.map(_job, jobs), 1):
-            method, variant, reference_name, seed = key
-            results[(method, variant.name, reference_name, seed)] = figures
-            print(f"[{done}/{len(jobs)} {time.perf_counter() - start:6.0f} s] {variant.name} "
-                  f"{reference_name} {method} seed {seed}: eps15 {figures['eps15']} "
-                  f"tip RMS {figures['tip_rms_mm']:.3f} mm", flush=True)
+        tuning = {pool.submit(tune_job, m, v, ref): (m, v.name, ref) for v in chosen
+                  for ref in references for m in methods if m in ("pd_ilc", "pd_feedback")}
+        jobs = {pool.submit(run_job, m, v, ref, s, None): (m, v.name, ref, s) for v in chosen
+                for ref in references for m in methods if m not in ("pd_ilc", "pd_feedback")
+                for s in seeds}
+        for future in as_completed(tuning):
+            key = tuning[future]
+            tuned[key] = future.result()
+            print(f"[{time.perf_counter() - start:6.0f} s] tuned {key[0]} on {key[2]} (seed 0): "
+                  f"{tuned[key]}", flush=True)
+            method, variant_name, ref = key
+            variant = next(v for v in chosen if v.name == variant_name)
+            jobs.update({pool.submit(run_job, method, variant, ref, s, tuned[key]):
+                         (method, variant_name, ref, s) for s in seeds})
+        total = len(jobs) + len(tuning) * (args.seeds - 1)
+        pending = dict(jobs)
+        while pending:
+            done = next(as_completed(pending))
+            key = pending.pop(done)
+            figures = results[key] = done.result()
+            print(f"[{time.perf_counter() - start:6.0f} s] {len(results)}/{total} {key[1]} "
+                  f"{key[2]} {key[0]} seed {key[3]}: eps@15 {figures['eps15']} tip RMS "
+                  f"{figures['tip_rms_mm']:.3f} mm ({figures['wall_s']:.0f} s)", flush=True)
+    elapsed = time.perf_counter() - start
 
-    stem = "sweep" if args.sweep else "learning"
-    for variant in chosen_variants:
-        print(f"\n### {variant.name} (median / worst over {args.seeds} seeds)\n")
+    stem = args.tag or ("sweep" if args.sweep else "learning")
+    for variant in chosen:
+        print(f"\n### {variant.name}: median / worst over seeds 0..{args.seeds - 1}\n")
         print(table(results, variant.name, methods, references))
-    plot_curves(results, chosen_variants[0].name, methods, references,
+    for key, gains in sorted(tuned.items()):
+        print(f"\ntuned {key[0]} gains for {key[2]} ({key[1]}): {gains}")
+    plot_curves(results, [v.name for v in chosen], methods, references,
                 args.output / f"{stem}_curves.png")
-    serialisable = {" | ".join(map(str, key)): value for key, value in results.items()}
+    serialisable = {" | ".join(map(str, key)): value for key, value in sorted(results.items())}
     (args.output / f"{stem}.json").write_text(json.dumps(serialisable, indent=1))
-    print(f"\nwrote {args.output / f'{stem}_curves.png'} and {args.output / f'{stem}.json'}")
+    print(f"\nwall time {elapsed:.0f} s with {args.workers} workers; wrote "
+          f"{args.output / f'{stem}_curves.png'} and {args.output / f'{stem}.json'}")
     return 0
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 
 class LinearPlant:
@@ -82,3 +83,10 @@ def single_blas_thread():
     from threadpoolctl import threadpool_limits
 
     return threadpool_limits(limits=1, user_api="blas")
+
+
+@pytest.fixture(autouse=True)
+def one_blas_thread():
+    """Autouse fixture (import it into a test module) running each test with one BLAS thread."""
+    with single_blas_thread():
+        yield

@@ -12,12 +12,33 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from sim_scara import ScaraArm, ScaraParams, reference_motions
 
 from aimole_ros import experiment
+from aimole_ros.conversions import Reference, TrialData, joint_state_names
 
 PARAMETER_FILE = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
+
+JOINTS = ("joint1", "joint2")
+STATES = tuple(joint_state_names(JOINTS))
+SAMPLE_TIME = 0.01
+DURATION = 0.5  # the shortest trial the reference motions allow
+COUNT = 50  # samples of such a trial
+TORQUE_LIMITS = np.array(ScaraParams().torque_limits)
+
+
+def short_reference(name: str, motion: str = "workspace_sweep") -> Reference:
+    """A short reference motion under a name of the test's choosing."""
+    return Reference(name, JOINTS, SAMPLE_TIME, reference_motions(SAMPLE_TIME, DURATION)[motion])
+
+
+def arm_trial(index: int, name: str, inputs: np.ndarray) -> TrialData:
+    """What the simulated arm, run offline (noise seeded by ``index``), measures under ``inputs``."""
+    states = ScaraArm(ScaraParams(), sample_time=SAMPLE_TIME, seed=index).run_trial(inputs)
+    return TrialData(index, name, SAMPLE_TIME, JOINTS, inputs, STATES, states)
 
 
 class NodeProcesses(experiment.NodeProcesses):

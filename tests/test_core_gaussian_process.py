@@ -10,13 +10,7 @@ from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 from aimole_core.gaussian_process import (DEFAULT_LENGTH_SCALE_BOUNDS, DEFAULT_NOISE_VARIANCE_BOUNDS,
                                           DEFAULT_SIGNAL_VARIANCE_BOUNDS, GaussianProcess,
                                           Hyperparameters)
-from core_plants import single_blas_thread
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    with single_blas_thread():
-        yield
+from core_plants import one_blas_thread  # noqa: F401 (autouse fixture)
 
 
 def dataset(seed: int = 1, n: int = 70):

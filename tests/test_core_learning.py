@@ -6,13 +6,7 @@ import numpy as np
 import pytest
 
 from aimole_core import AIMOLE, MODES, learn
-from core_plants import LinearPlant, NonlinearPlant3, single_blas_thread
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    with single_blas_thread():
-        yield
+from core_plants import LinearPlant, NonlinearPlant3, one_blas_thread  # noqa: F401 (autouse fixture)
 
 
 def smooth_reference(num_samples, amplitudes, start):

@@ -8,15 +8,9 @@ from scipy.optimize import lsq_linear
 
 from aimole_core import autonomous_weights, norm_optimal_deltas, norm_optimal_step
 from aimole_core.norm_optimal import spectral_norm
-from core_plants import LinearPlant, single_blas_thread
+from core_plants import LinearPlant, one_blas_thread  # noqa: F401 (autouse fixture)
 
 N = 40
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    with single_blas_thread():
-        yield
 
 
 @pytest.fixture(scope="module")
@@ -42,6 +36,8 @@ def closed_form_weights(g, num_outputs, num_inputs):
 def test_spectral_norm_equals_dense_svd():
     matrix = np.tril(np.random.default_rng(0).normal(size=(150, 260)))
     assert spectral_norm(matrix) == pytest.approx(np.linalg.norm(matrix, 2), rel=1e-9)
+    causal = np.kron(np.tril(np.ones((100, 100))), np.ones((2, 3))) * np.random.default_rng(1).normal(size=(200, 300))
+    assert spectral_norm(causal, (2, 3)) == pytest.approx(np.linalg.norm(causal, 2), rel=1e-9)
 
 
 def test_autonomous_weights_are_the_block_spectral_norms(problem):

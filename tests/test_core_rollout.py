@@ -7,13 +7,7 @@ import pytest
 
 from aimole_core.dynamics_model import GPDynamicsModel
 from aimole_core.rollout import lifted_jacobian, output_variance, rollout, rollout_with_jacobian
-from core_plants import NonlinearPlant3, single_blas_thread
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    with single_blas_thread():
-        yield
+from core_plants import NonlinearPlant3, one_blas_thread, single_blas_thread  # noqa: F401 (autouse fixture)
 
 
 @pytest.fixture(scope="module")

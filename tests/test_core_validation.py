@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from aimole_core import AIMOLE, learn
-from core_plants import LinearPlant
+from core_plants import LinearPlant, one_blas_thread  # noqa: F401 (autouse fixture)
 
 N = 20
 C = np.hstack([np.eye(2), np.zeros((2, 2))])

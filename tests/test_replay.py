@@ -35,8 +35,18 @@ TRIALS = 3
 TAMPER = 0.01  # N m added to one sample of one recorded input
 
 
+@pytest.fixture(scope="module", autouse=True)
+def single_threaded_blas():
+    """One BLAS thread for the learning here: on a loaded 2-core machine multi-threaded
+    OpenBLAS makes each GP fit ~10x slower; the results do not depend on it (recording and
+    re-run share this process)."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
 @pytest.fixture(scope="module")
-def learning_bag(tmp_path_factory):
+def learning_bag(tmp_path_factory, single_threaded_blas):
     bag_dir = tmp_path_factory.mktemp("replay") / "learning"
     errors = write_learning_bag(bag_dir, references=("reach_and_inject",), trials=TRIALS)
     return bag_dir, errors["reach_and_inject"]
@@ -133,10 +143,10 @@ def test_publish_emits_every_message_on_loopback_at_the_recorded_pace(tmp_path):
         + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     player = subprocess.Popen(
         [sys.executable, "-m", "aimole_ros.replay", str(bag_dir), "--publish-only",
-         "--rate", str(rate), "--delay", "2.0"],
+         "--rate", str(rate), "--delay", "0.5", "--wait-for-subscribers", "20"],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 40
         while (len(received) < count or not latched) and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         output, _ = player.communicate(timeout=30)

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -62,6 +64,9 @@ def test_short_experiment_learns_and_writes_the_run_folder(tmp_path):
     )
     assert completed.returncode == 0, completed.stdout + completed.stderr
     assert str(run_dir.resolve()) in completed.stdout  # the folder is printed
+    for name in REFERENCES:  # progress is shown per trial as it happens
+        for trial in range(1, TRIALS + 1):
+            assert f"{name} trial {trial}: eps" in completed.stdout, completed.stdout
     assert not _processes_mentioning(str(run_dir)), "a node outlived the experiment"
 
     for name in ("summary.json", "report.md", "bag/metadata.yaml"):
@@ -92,3 +97,34 @@ def test_a_failing_node_fails_the_experiment_and_stops_the_others(tmp_path):
     assert completed.returncode != 0
     assert "trial_manager failed" in completed.stdout and "unknown references" in completed.stdout
     assert not _processes_mentioning(str(run_dir)), "a node outlived the experiment"
+
+
+def test_ctrl_c_stops_every_node_and_leaves_a_readable_bag(tmp_path):
+    run_dir = tmp_path / "run"
+    experiment = subprocess.Popen(
+        [sys.executable, "-m", "aimole_ros.cli", "experiment", "--references", "reach_and_inject",
+         "--trials", "15", "--duration", DURATION, "--output", str(run_dir)],
+        env=experiment_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )
+    try:
+        learner_log = run_dir / "logs" / "learner.log"
+        deadline = time.monotonic() + 60.0
+        while "trial 0: eps" not in (learner_log.read_text() if learner_log.exists() else ""):
+            assert time.monotonic() < deadline and experiment.poll() is None, "no trial within 60 s"
+            time.sleep(0.2)
+        experiment.send_signal(signal.SIGINT)
+        output, _ = experiment.communicate(timeout=60)
+    finally:
+        if experiment.poll() is None:
+            experiment.kill()
+    assert experiment.returncode == 130, output
+    assert "interrupted" in output and str(run_dir.resolve()) in output
+    assert not _processes_mentioning(str(run_dir)), "a node outlived the experiment"
+    with AnyReader([run_dir / "bag"]) as reader:
+        results = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
+                   if c.topic == "/aimole/trial_result"]
+        commands = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
+                    if c.topic == "/effort_controller/commands"]
+    assert results and not results[0].aborted
+    assert results[-1].aborted and "interrupted" in results[-1].abort_reason  # the trial it cut
+    assert list(commands[-1].data) == [0.0, 0.0]  # the trial manager left the arm unpowered

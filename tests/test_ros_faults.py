@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
-from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams, reference_motions
+from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams
 from trajectory_msgs.msg import JointTrajectory
 
 from aimole_ros import topics
@@ -33,7 +33,6 @@ from aimole_ros.conversions import (
     duration_from_seconds,
     input_trajectory_from_msg,
     input_trajectory_to_msg,
-    joint_state_names,
     joint_state_sample,
     reference_from_msg,
     reference_to_msg,
@@ -41,26 +40,29 @@ from aimole_ros.conversions import (
     trial_result_to_msg,
 )
 from aimole_ros.safety import SafetyLimits, padded_states
-from ros_harness import NodeProcesses, Probe, wait_for_subscriber
+from ros_harness import (
+    COUNT,
+    DURATION,
+    JOINTS,
+    SAMPLE_TIME,
+    STATES,
+    NodeProcesses,
+    Probe,
+    arm_trial,
+    short_reference,
+    wait_for_subscriber,
+)
+from ros_harness import TORQUE_LIMITS as LIMITS
 
 pytestmark = pytest.mark.timeout(120)
 
-JOINTS = ("joint1", "joint2")
-STATES = tuple(joint_state_names(JOINTS))
-SAMPLE_TIME = 0.01
-DURATION = 0.5
-COUNT = 50
-LIMITS = np.array(ScaraParams().torque_limits)
-
 
 def _reference(name: str = "sweep") -> Reference:
-    return Reference(name, JOINTS, SAMPLE_TIME, reference_motions(SAMPLE_TIME, DURATION)["workspace_sweep"])
+    return short_reference(name)
 
 
 def _trial(index: int = 0, name: str = "sweep", inputs: np.ndarray | None = None) -> TrialData:
-    inputs = np.zeros((COUNT, 2)) if inputs is None else inputs
-    states = ScaraArm(ScaraParams(), sample_time=SAMPLE_TIME, seed=index).run_trial(inputs)
-    return TrialData(index, name, SAMPLE_TIME, JOINTS, inputs, STATES, states)
+    return arm_trial(index, name, np.zeros((COUNT, 2)) if inputs is None else inputs)
 
 
 def _input(index: int = 0, name: str = "sweep", inputs: np.ndarray | None = None) -> InputTrajectoryData:
@@ -324,3 +326,22 @@ def test_killed_learner_makes_the_trial_manager_abort_safely(tmp_path):
     assert completed * COUNT < len(commands) <= completed * COUNT + 2
     assert all(list(c.data) == [0.0, 0.0] for c in commands[completed * COUNT:])
     assert len(bag[topics.JOINT_STATES]) >= completed * (COUNT + 1)
+
+
+def test_silent_robot_makes_the_trial_manager_abort(tmp_path):
+    with NodeProcesses(tmp_path) as nodes, Probe("fake_learner") as probe:
+        sim = nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
+        references = probe.record(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
+        results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
+        input_pub = probe.publisher(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_QOS)
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node", references=["workspace_sweep"],
+                         trials_per_reference=1, duration=DURATION, robot_timeout=1.0)
+        assert probe.spin_until(lambda: len(references) == 1, 30.0), nodes.log("trial_manager")
+        sim.kill()  # the arm's controller dies before the trial
+        sim.wait(timeout=10.0)
+        input_pub.publish(input_trajectory_to_msg(_input(0, references[0].header.frame_id)))
+        assert probe.spin_until(lambda: len(results) == 1, 30.0), nodes.log("trial_manager")
+        assert nodes.wait("trial_manager", 10.0) == 1
+    trial = trial_result_from_msg(results[0], JOINTS, STATES)
+    assert trial.aborted and trial.abort_reason.startswith("robot silent")
+    assert "ABORTED: robot silent" in nodes.log("trial_manager")

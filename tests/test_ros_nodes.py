@@ -22,26 +22,26 @@ from aimole_ros.conversions import (
     TrialData,
     input_trajectory_from_msg,
     input_trajectory_to_msg,
-    joint_state_names,
     learner_config_from_msg,
     reference_from_msg,
     reference_to_msg,
     trial_result_from_msg,
     trial_result_to_msg,
 )
-from ros_harness import NodeProcesses, Probe, wait_for_subscriber
+from ros_harness import (
+    DURATION,
+    JOINTS,
+    SAMPLE_TIME,
+    STATES,
+    NodeProcesses,
+    Probe,
+    arm_trial,
+    wait_for_subscriber,
+)
+from ros_harness import TORQUE_LIMITS as LIMITS
+from ros_harness import short_reference as _reference
 
 pytestmark = pytest.mark.timeout(120)
-
-JOINTS = ("joint1", "joint2")
-STATES = tuple(joint_state_names(JOINTS))
-SAMPLE_TIME = 0.01
-DURATION = 0.5  # the shortest trial the reference motions allow: 50 samples
-LIMITS = np.array(ScaraParams().torque_limits)
-
-
-def _reference(name: str, motion: str = "workspace_sweep") -> Reference:
-    return Reference(name, JOINTS, SAMPLE_TIME, reference_motions(SAMPLE_TIME, DURATION)[motion])
 
 
 def _offline_learner(reference: Reference, seed: int = 0) -> AIMOLE:
@@ -50,9 +50,9 @@ def _offline_learner(reference: Reference, seed: int = 0) -> AIMOLE:
 
 def _trial(reference: Reference, index: int, inputs: np.ndarray) -> TrialData:
     """A trial on the offline arm, reported with reversed name order (receivers match names)."""
-    states = ScaraArm(ScaraParams(), sample_time=SAMPLE_TIME, seed=index).run_trial(inputs)
+    trial = arm_trial(index, reference.name, inputs)
     return TrialData(
-        index, reference.name, SAMPLE_TIME, JOINTS[::-1], inputs[:, ::-1], STATES[::-1], states[:, ::-1]
+        index, reference.name, SAMPLE_TIME, JOINTS[::-1], inputs[:, ::-1], STATES[::-1], trial.states[:, ::-1]
     )
 
 

@@ -34,12 +34,15 @@ from scipy.sparse.linalg import LinearOperator, svds
 _DENSE_NORM_SIZE = 64
 
 
-def spectral_norm(matrix: np.ndarray) -> float:
+def spectral_norm(matrix: np.ndarray, block_shape: Tuple[int, int] = (0, 0)) -> float:
     """Largest singular value (Lanczos/ARPACK for large matrices, dense SVD for small).
 
     Parameters
     ----------
     matrix : ndarray, shape (a, b)
+    block_shape : (int, int)
+        If non-zero, ``matrix`` is block lower-triangular with blocks of this shape and the
+        iterative products skip its zero triangle.
 
     Returns
     -------
@@ -49,8 +52,9 @@ def spectral_norm(matrix: np.ndarray) -> float:
         return float(np.linalg.norm(matrix, 2))
     if not np.any(matrix):
         return 0.0
+    operator = causal_operator(matrix, *block_shape) if block_shape[0] else matrix
     start = np.ones(min(matrix.shape)) / np.sqrt(min(matrix.shape))  # deterministic
-    return float(svds(matrix, k=1, v0=start, tol=1e-10, return_singular_vectors=False)[0])
+    return float(svds(operator, k=1, v0=start, tol=1e-10, return_singular_vectors=False)[0])
 
 
 def autonomous_weights(
@@ -79,9 +83,9 @@ def autonomous_weights(
     if p.ndim != 2 or p.shape[0] % num_outputs or p.shape[1] % num_inputs:
         raise ValueError(f"P of shape {p.shape} does not split into {num_outputs} x {num_inputs} blocks")
     # contiguous copies: strided views make every Lanczos product several times slower
-    row_norms = np.array([spectral_norm(np.ascontiguousarray(p[o::num_outputs, :]))
+    row_norms = np.array([spectral_norm(np.ascontiguousarray(p[o::num_outputs, :]), (1, num_inputs))
                           for o in range(num_outputs)])
-    col_norms = np.array([spectral_norm(np.ascontiguousarray(p[:, r::num_inputs]))
+    col_norms = np.array([spectral_norm(np.ascontiguousarray(p[:, r::num_inputs]), (num_outputs, 1))
                           for r in range(num_inputs)])
     if not np.any(col_norms > 0.0):
         raise ValueError("P is zero: the model sees no effect of any input on any output")
@@ -180,8 +184,56 @@ def _projected_solutions(
     return out
 
 
+def causal_panels(p: np.ndarray, num_outputs: int, num_inputs: int, count: int = 8):
+    """Row panels of a block lower-triangular ``P`` with the columns they can be non-zero in.
+
+    Output sample ``n`` depends on inputs ``0..n`` only, so rows ``[n0 O, n1 O)`` need the first
+    ``n1 R`` columns: products skip the zero upper triangle (about 45 % of ``P`` for 8 panels).
+
+    Returns
+    -------
+    list of (row_slice, column_count)
+    """
+    num_samples = p.shape[0] // num_outputs
+    edges = np.unique(np.linspace(0, num_samples, min(count, num_samples) + 1).round().astype(int))
+    return [(slice(a * num_outputs, b * num_outputs), b * num_inputs) for a, b in zip(edges[:-1], edges[1:])]
+
+
+def causal_operator(p: np.ndarray, num_outputs: int, num_inputs: int) -> LinearOperator:
+    """``P`` as a LinearOperator whose products skip the zero upper block triangle.
+
+    Parameters
+    ----------
+    p : ndarray, shape (O N, R N)
+        Block lower-triangular (time-major) matrix.
+    num_outputs, num_inputs : int
+        Block size ``O x R``.
+
+    Returns
+    -------
+    scipy.sparse.linalg.LinearOperator
+    """
+    panels = causal_panels(p, num_outputs, num_inputs)
+
+    def matvec(z: np.ndarray) -> np.ndarray:
+        z = np.ravel(z)
+        out = np.empty(p.shape[0])
+        for rows, cols in panels:
+            out[rows] = p[rows, :cols] @ z[:cols]
+        return out
+
+    def rmatvec(w: np.ndarray) -> np.ndarray:
+        w = np.ravel(w)
+        out = np.zeros(p.shape[1])
+        for rows, cols in panels:
+            out[:cols] += p[rows, :cols].T @ w[rows]
+        return out
+
+    return LinearOperator(p.shape, matvec=matvec, rmatvec=rmatvec, dtype=np.float64)
+
+
 def scaled_operator(p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray) -> Tuple:
-    """Products with ``A = W^1/2 P S^-1/2`` without forming it.
+    """Products with ``A = W^1/2 P S^-1/2`` without forming it, skipping ``P``'s zero triangle.
 
     Returns
     -------
@@ -192,8 +244,9 @@ def scaled_operator(p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray) -> Tupl
     num_samples = p.shape[0] // w_bar.size
     row_scale = np.tile(np.sqrt(w_bar), num_samples)
     col_scale = np.tile(1.0 / np.sqrt(s_bar), num_samples)
-    return (lambda z: row_scale * (p @ (col_scale * z)),
-            lambda w: col_scale * (p.T @ (row_scale * w)),
+    operator = causal_operator(p, w_bar.size, s_bar.size)
+    return (lambda z: row_scale * operator.matvec(col_scale * z),
+            lambda w: col_scale * operator.rmatvec(row_scale * w),
             row_scale, col_scale)
 
 

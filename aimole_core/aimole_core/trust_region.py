@@ -13,10 +13,11 @@ the smallest *expected* weighted error of the next trial under the GP model::
 of is accounted for, and ``var`` is the first-order propagated predictive variance of the
 outputs along that roll-out, which grows where the step leaves the data the GPs were trained on.
 Small first excitations thus give short steps where the model is unsure and long ones where
-it is confident, without a tuning parameter: the grid only discretises the search, and its
-ends (``1e-3``, ``1e2``) lie beyond the useful range of the autonomous weights, for which
-``lambda = 1`` already halves the dominant error component per trial. Zero (stay put) is not a
-candidate: repeating a trial teaches the model nothing new.
+it is confident, without a tuning parameter: the grid only discretises the search. Its ends
+span the path from nearly undamped Gauss-Newton (``1e-6``: directions whose scaled gain is
+below 1e-3 of the largest stay damped) to a step ten times shorter than the paper's (``1e1``;
+``lambda = 1`` already halves only the dominant error component per trial). Zero (stay put)
+is not a candidate: repeating a trial teaches the model nothing new.
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ import numpy as np
 from .norm_optimal import norm_optimal_deltas
 from .rollout import SteppableModel, output_variance, rollout
 
-#: Candidate dampings: half-decades from 1e-6 to 1e1 (1 = paper step included).
-DAMPINGS = 10.0 ** np.arange(-6.0, 1.01, 0.5)
+#: Candidate dampings: decades from 1e-6 to 1e1 (1 = paper step included).
+DAMPINGS = 10.0 ** np.arange(-6.0, 1.01, 1.0)
 
 
 @dataclass(frozen=True)

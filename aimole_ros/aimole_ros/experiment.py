@@ -20,6 +20,7 @@ of its own are set unless the user has set them (a real rig sets its own).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import subprocess
@@ -57,6 +58,8 @@ STOP_ORDER = ("trial_manager", "learner", "recorder", "scara_sim")
 _PHASE_NAMES = {code: name for name, code in PHASE_CODES.items()}
 # How long a process may take to exit after SIGINT before it gets SIGTERM, then SIGKILL [s].
 _STOP_GRACE_S = 10.0
+# How long to wait for the learner to be discovered before starting the trial manager [s].
+_STARTUP_TIMEOUT_S = 30.0
 
 
 def default_parameter_file() -> Path:
@@ -186,6 +189,7 @@ class ProgressTable:
     def __init__(self) -> None:
         self.rows: list[LearningProgress] = []
         self.aborts: list[TrialResult] = []
+        self._printed = 0  # rows printed as lines (when not on a terminal)
 
     def on_progress(self, msg: LearningProgress) -> None:
         self.rows.append(msg)
@@ -194,9 +198,26 @@ class ProgressTable:
         if msg.aborted:
             self.aborts.append(msg)
 
+    def show_new(self, shown: int, live: Live | None, console: Console) -> int:
+        """Show what arrived after the first ``shown`` entries; return the new count."""
+        count = len(self.rows) + len(self.aborts)
+        if count == shown:
+            return shown
+        if live is not None:
+            live.update(self.render())
+        else:  # aborts are printed in full when the experiment ends
+            for row in self.rows[self._printed:]:
+                console.print(
+                    f"{row.reference_name} trial {row.trial_index + 1}: eps {row.normalized_error:.4f}, "
+                    f"tip RMS {row.tip_rms_mm:.3f} mm, max {row.tip_max_mm:.3f} mm, "
+                    f"learner {row.compute_time:.2f} s ({_PHASE_NAMES.get(row.phase, '?')})",
+                    soft_wrap=True, highlight=False,
+                )
+            self._printed = len(self.rows)
+        return count
+
     def render(self) -> Table:
-        table = Table(title="AI-MOLE experiment (eps: normalised error; tip error in mm; learner time in s)",
-                      box=box.SIMPLE_HEAD)
+        table = Table(title="AI-MOLE: eps normalised error, tip error [mm], learner [s]", box=box.SIMPLE_HEAD)
         for column in ("reference", "trial", "eps", "tip RMS", "tip max", "learner", "phase"):
             table.add_column(column, justify="left" if column == "reference" else "right", no_wrap=True)
         for row in self.rows:
@@ -242,29 +263,37 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
     previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     watcher = rclpy.create_node("aimole_experiment", context=context)
-    watcher.create_subscription(LearningProgress, topics.PROGRESS, progress.on_progress, topics.PROGRESS_QOS)
+    progress_sub = watcher.create_subscription(
+        LearningProgress, topics.PROGRESS, progress.on_progress, topics.PROGRESS_QOS
+    )
     watcher.create_subscription(TrialResult, topics.TRIAL_RESULT, progress.on_result, topics.RESULT_QOS)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(watcher)
     failure: tuple[str, int] | None = None
     try:
         for name, module in NODES:
+            if name == "trial_manager":
+                # Volatile progress messages sent before our subscription matched would be lost:
+                # let discovery pair us with the learner before the first trial can start.
+                deadline = time.monotonic() + _STARTUP_TIMEOUT_S
+                while progress_sub.get_publisher_count() == 0 and time.monotonic() < deadline:
+                    executor.spin_once(timeout_sec=0.1)
             nodes.start(name, module, settings.node_arguments(name, bag_dir))
-        with Live(progress.render(), console=console, refresh_per_second=4, transient=False) as live:
+        # A terminal gets a live table; a log file or pipe one line per trial as it happens.
+        live = Live(progress.render(), console=console, refresh_per_second=4) if console.is_terminal else None
+        with live or contextlib.nullcontext():
             shown = 0
             while True:
                 executor.spin_once(timeout_sec=0.1)
-                if len(progress.rows) + len(progress.aborts) != shown:
-                    shown = len(progress.rows) + len(progress.aborts)
-                    live.update(progress.render())
+                shown = progress.show_new(shown, live, console)
                 failure = nodes.failed(finished_ok=("trial_manager",))
                 if failure is not None or nodes.processes["trial_manager"].poll() == 0:
                     break
             executor.spin_once(timeout_sec=0.5)  # the last progress message
-            live.update(progress.render())
+            progress.show_new(shown, live, console)
     except KeyboardInterrupt:
         console.print("[yellow]interrupted: stopping the nodes")
-        failure = ("user", 130)
+        failure = ("the experiment (interrupted)", 130)
     finally:
         nodes.stop(STOP_ORDER)
         executor.shutdown()
@@ -273,6 +302,8 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
         signal.signal(signal.SIGTERM, previous_sigterm)
     wall_time = time.monotonic() - started
     console.print()
+    if not console.is_terminal:
+        console.print(progress.render())  # the whole table once, for logs
     for msg in progress.aborts:
         console.print(f"[red]{msg.reference_name} trial {msg.trial_index + 1} aborted:[/red] {msg.abort_reason}",
                       soft_wrap=True)
@@ -282,7 +313,7 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
         if name in nodes.processes:
             console.print(nodes.log_tail(name), markup=False, highlight=False, soft_wrap=True)
     if bag_dir.exists():
-        from aimole_ros.report import write_run_report
+        from aimole_ros.report import write_run_report  # matplotlib: loaded only when needed
 
         try:
             write_run_report(bag_dir, run_dir)
@@ -290,7 +321,7 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
             console.print(f"[red]could not write the report: {error}")
             failure = failure or ("report", 1)
     console.print(f"run folder: {run_dir.resolve()}  (wall time {time.monotonic() - started:.1f} s)")
-    return 0 if failure is None else (failure[1] or 1)
+    return 0 if failure is None else (failure[1] if failure[1] > 0 else 1)  # killed: -signal
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -314,6 +345,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--seed", type=int, default=0, help="learner seed")
     parser.add_argument("--output", type=Path, default=None,
                         help="run folder (default: runs/<timestamp>)")
+    parser.add_argument("--params-file", type=Path, default=None,
+                        help="node parameter file (default: the package's config/aimole.yaml), "
+                             "e.g. with the safety limits of another arm")
     parser.set_defaults(func=_run_from_arguments)
     return parser
 
@@ -331,4 +365,11 @@ def _run_from_arguments(arguments: argparse.Namespace) -> int:
     )
     if arguments.output is not None:
         settings.output = arguments.output
-    return run_experiment(settings)
+    if arguments.params_file is not None:
+        if not arguments.params_file.is_file():
+            raise SystemExit(f"aimole experiment: no parameter file {arguments.params_file}")
+        settings.parameter_file = arguments.params_file.resolve()
+    try:
+        return run_experiment(settings)
+    except ValueError as error:  # e.g. the run folder holds a bag already
+        raise SystemExit(f"aimole experiment: {error}") from None

@@ -23,8 +23,8 @@ seed : int                  ``AIMOLE`` seed
 torque_limits : double[]    symmetric limit per joint [N m]; empty for none
 link_lengths : double[]     SCARA link lengths [m] for the needle-tip error (kinematics are
                             known on a real arm, the dynamics are what is learned)
-trials_per_reference : int  after this many observed trials the reference is done (no further
-                            input is computed); 0 for no limit
+trials_per_reference : int  after this many observed trials the reference is done: progress
+                            says PHASE_DONE and no further input is published; 0 for no limit
 """
 
 from __future__ import annotations

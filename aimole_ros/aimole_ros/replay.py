@@ -139,7 +139,8 @@ def qos_from_profile(profile: dict[str, Any]):
     )
 
 
-def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0) -> int:
+def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
+                wait_for_subscribers: float = 0.0) -> int:
     """Republish every message of ``bag`` at its recorded pace (``rate`` x); return the count.
 
     Parameters
@@ -150,6 +151,9 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0) -> int:
         Playback speed factor (2.0: twice as fast).
     delay
         Seconds to wait after creating the publishers, so subscribers can discover them.
+    wait_for_subscribers
+        If positive: first wait up to this many seconds until every topic has a subscriber
+        (discovery is not instant, and a volatile message sent before it is lost).
     """
     if not rate > 0.0:
         raise ValueError(f"rate must be positive, got {rate}")
@@ -168,6 +172,10 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0) -> int:
             qos = qos_from_profile(info.offered_qos_profiles[0]) if info.offered_qos_profiles \
                 else 10
             publishers[name] = node.create_publisher(message_class(info.msg_type), name, qos)
+        deadline = time.monotonic() + wait_for_subscribers
+        while time.monotonic() < deadline and not all(
+                p.get_subscription_count() for p in publishers.values()):
+            time.sleep(0.05)
         time.sleep(delay)
         count, start_wall, start_log = 0, None, None
         for raw in bag.raw_messages():
@@ -256,7 +264,8 @@ def run(arguments: argparse.Namespace) -> int:
                 status = 1
             console.print(f"verification took {time.monotonic() - started:.1f} s")
     if arguments.publish or arguments.publish_only:
-        count = publish_bag(bag, rate=arguments.rate, delay=arguments.delay)
+        count = publish_bag(bag, rate=arguments.rate, delay=arguments.delay,
+                            wait_for_subscribers=arguments.wait_for_subscribers)
         console.print(f"published {count} messages at {arguments.rate:g}x")
     return status
 
@@ -291,6 +300,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
     parser.add_argument("--delay", type=float, default=1.0,
                         help="seconds between creating the publishers and the first message")
+    parser.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SECONDS",
+                        help="before playing, wait up to this long for a subscriber on every "
+                             "topic")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
