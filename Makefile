@@ -17,7 +17,7 @@ ENV := source scripts/ros_env.sh &&
 
 PACKAGE_FILES := $(wildcard ros_ws/src/aimole_msgs/msg/*.msg) ros_ws/src/aimole_msgs/CMakeLists.txt \
   $(foreach p,aimole_msgs aimole_core sim_scara aimole_ros,ros_ws/src/$(p)/package.xml) \
-  $(foreach p,aimole_core sim_scara aimole_ros,$(p)/setup.py $(p)/setup.cfg)
+  $(foreach p,aimole_core sim_scara aimole_ros,$(p)/setup.py $(p)/setup.cfg $(p)/$(p)/__init__.py)
 
 .PHONY: all setup build test test-core demo bench lock clean distclean
 

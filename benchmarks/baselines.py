@@ -247,7 +247,7 @@ def pd_feedback(plant, reference: np.ndarray, stiffness: np.ndarray, damping: np
 
 #: Per-joint candidates: stiffness (N m/rad) and derivative time ``K_d / K_p`` (s).
 PD_STIFFNESS = (30.0, 100.0, 300.0, 1000.0, 3000.0, 10000.0)
-PD_DERIVATIVE_TIME = (0.003, 0.01, 0.02, 0.05)
+PD_DERIVATIVE_TIME = (0.005, 0.01, 0.02, 0.05, 0.1)
 
 
 def _tracking_norm(make_plant, reference, stiffness, damping) -> Tuple[float, Optional[np.ndarray]]:

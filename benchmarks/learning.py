@@ -334,10 +334,72 @@ def plot_curves(results: dict, variant_names, methods, references, path: Path) -
     plt.close(fig)
 
 
+def core_fingerprint() -> str:
+    """SHA-256 (first 12 hex digits) of the aimole_core sources the run imported."""
+    import hashlib
+
+    import aimole_core
+
+    digest = hashlib.sha256()
+    for path in sorted(Path(aimole_core.__file__).parent.glob("*.py")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
+
+
+def load_results(paths) -> tuple:
+    """Results and tuned gains of earlier runs (their JSON files), later files winning."""
+    results, tuned = {}, {}
+    for path in paths:
+        data = json.loads(Path(path).read_text())
+        run = data.pop("_run", {})
+        for key, value in data.items():
+            method, variant, reference_name, seed = key.split(" | ")
+            results[(method, variant, reference_name, int(seed))] = value
+        for key, value in run.get("tuned", {}).items():
+            method, variant, reference_name = key.split(" | ")
+            tuned[(method, variant, reference_name)] = (
+                PdIlcGains(**value) if method == "pd_ilc" else tuple(value))
+    return results, tuned
+
+
+def run_all(chosen, references, methods, seeds, workers: int, tuned: dict) -> dict:
+    """Every job on a process pool; baselines are tuned first unless ``tuned`` has their gains."""
+    start = time.perf_counter()
+    results = {}
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        tuning = {pool.submit(tune_job, m, v, ref): (m, v.name, ref) for v in chosen
+                  for ref in references for m in methods
+                  if m in ("pd_ilc", "pd_feedback") and (m, v.name, ref) not in tuned}
+        pending = {pool.submit(run_job, m, v, ref, s, tuned.get((m, v.name, ref))):
+                   (m, v.name, ref, s) for v in chosen for ref in references for m in methods
+                   if m not in ("pd_ilc", "pd_feedback") or (m, v.name, ref) in tuned
+                   for s in seeds}
+        total = len(pending) + len(tuning) * len(seeds)
+        while tuning or pending:
+            done = next(as_completed(list(tuning) + list(pending)))
+            elapsed = time.perf_counter() - start
+            if done in tuning:
+                key = tuning.pop(done)
+                tuned[key] = done.result()
+                print(f"[{elapsed:6.0f} s] tuned {key[0]} for {key[2]} on seed 0: {tuned[key]}",
+                      flush=True)
+                variant = next(v for v in chosen if v.name == key[1])
+                pending.update({pool.submit(run_job, key[0], variant, key[2], s, tuned[key]):
+                                (key[0], key[1], key[2], s) for s in seeds})
+                continue
+            key = pending.pop(done)
+            figures = results[key] = done.result()
+            print(f"[{elapsed:6.0f} s] {len(results)}/{total} {key[1]} {key[2]} {key[0]} seed "
+                  f"{key[3]}: eps@15 {figures['eps15']} tip RMS {figures['tip_rms_mm']:.3f} mm "
+                  f"({figures['wall_s']:.0f} s)", flush=True)
+    return results
+
+
 def main(argv=None) -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, default=5, help="seeds 0..S-1 per reference (5)")
+    parser.add_argument("--seeds", type=int, default=5, help="number of seeds per reference (5)")
+    parser.add_argument("--first-seed", type=int, default=0, help="seeds first..first+S-1 (0)")
     parser.add_argument("--references", nargs="+", default=None,
                         choices=list(reference_motions(SAMPLE_TIME)), help="default: all three")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
@@ -348,9 +410,13 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=2, help="worker processes (2)")
     parser.add_argument("--output", type=Path, default=Path("docs/benchmarks"))
     parser.add_argument("--tag", default=None, help="file stem (default: learning / sweep)")
+    parser.add_argument("--tuned-from", nargs="+", type=Path, default=[],
+                        help="JSON files of earlier runs whose tuned baseline gains to reuse")
+    parser.add_argument("--merge", nargs="+", type=Path, default=[],
+                        help="JSON files of earlier runs to include in the table and plot")
     args = parser.parse_args(argv)
-    if args.seeds < 1 or args.workers < 1:
-        parser.error("--seeds and --workers must be positive")
+    if args.seeds < 0 or args.first_seed < 0 or args.workers < 1:
+        parser.error("--seeds and --first-seed must be >= 0, --workers positive")
 
     references = args.references or list(reference_motions(SAMPLE_TIME))
     if args.sweep:
@@ -360,48 +426,39 @@ def main(argv=None) -> int:
         methods = ["aimole"]
     else:
         chosen, methods = variants()[:1], args.methods
-    seeds = range(args.seeds)
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
     args.output.mkdir(parents=True, exist_ok=True)
+    _, tuned = load_results(args.tuned_from)
+    merged, merged_tuned = load_results(args.merge)
+    fingerprint = core_fingerprint()  # the core is imported now: workers fork with this code
+    print(f"aimole_core sources {fingerprint}; {args.workers} workers; seeds {list(seeds)}",
+          flush=True)
     start = time.perf_counter()
-    results, tuned = {}, {}
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        tuning = {pool.submit(tune_job, m, v, ref): (m, v.name, ref) for v in chosen
-                  for ref in references for m in methods if m in ("pd_ilc", "pd_feedback")}
-        jobs = {pool.submit(run_job, m, v, ref, s, None): (m, v.name, ref, s) for v in chosen
-                for ref in references for m in methods if m not in ("pd_ilc", "pd_feedback")
-                for s in seeds}
-        for future in as_completed(tuning):
-            key = tuning[future]
-            tuned[key] = future.result()
-            print(f"[{time.perf_counter() - start:6.0f} s] tuned {key[0]} on {key[2]} (seed 0): "
-                  f"{tuned[key]}", flush=True)
-            method, variant_name, ref = key
-            variant = next(v for v in chosen if v.name == variant_name)
-            jobs.update({pool.submit(run_job, method, variant, ref, s, tuned[key]):
-                         (method, variant_name, ref, s) for s in seeds})
-        total = len(jobs) + len(tuning) * (args.seeds - 1)
-        pending = dict(jobs)
-        while pending:
-            done = next(as_completed(pending))
-            key = pending.pop(done)
-            figures = results[key] = done.result()
-            print(f"[{time.perf_counter() - start:6.0f} s] {len(results)}/{total} {key[1]} "
-                  f"{key[2]} {key[0]} seed {key[3]}: eps@15 {figures['eps15']} tip RMS "
-                  f"{figures['tip_rms_mm']:.3f} mm ({figures['wall_s']:.0f} s)", flush=True)
+    results = run_all(chosen, references, methods, seeds, args.workers, tuned)
     elapsed = time.perf_counter() - start
+    new_keys = set(results)
+    results = {**merged, **results}
+    tuned = {**merged_tuned, **tuned}
 
     stem = args.tag or ("sweep" if args.sweep else "learning")
-    for variant in chosen:
-        print(f"\n### {variant.name}: median / worst over seeds 0..{args.seeds - 1}\n")
-        print(table(results, variant.name, methods, references))
+    names = [v.name for v in chosen]
+    for name in names:
+        seeds_seen = sorted({k[3] for k in results if k[1] == name})
+        print(f"\n### {name}: median / worst over seeds {seeds_seen}\n")
+        print(table(results, name, methods, references))
     for key, gains in sorted(tuned.items()):
-        print(f"\ntuned {key[0]} gains for {key[2]} ({key[1]}): {gains}")
-    plot_curves(results, [v.name for v in chosen], methods, references,
-                args.output / f"{stem}_curves.png")
+        if key[1] in names and key[0] in methods:
+            print(f"\ntuned {key[0]} gains for {key[2]} ({key[1]}): {gains}")
+    plot_curves(results, names, methods, references, args.output / f"{stem}_curves.png")
     serialisable = {" | ".join(map(str, key)): value for key, value in sorted(results.items())}
+    serialisable["_run"] = {"aimole_core_sha256": fingerprint, "wall_s": elapsed,
+                            "workers": args.workers, "argv": sys.argv[1:] if argv is None else argv,
+                            "computed_here": sorted(" | ".join(map(str, k)) for k in new_keys),
+                            "tuned": {" | ".join(k): v if isinstance(v, tuple) else asdict(v)
+                                      for k, v in sorted(tuned.items())}}
     (args.output / f"{stem}.json").write_text(json.dumps(serialisable, indent=1))
-    print(f"\nwall time {elapsed:.0f} s with {args.workers} workers; wrote "
-          f"{args.output / f'{stem}_curves.png'} and {args.output / f'{stem}.json'}")
+    print(f"\naimole_core sources {fingerprint}; wall time {elapsed:.0f} s with {args.workers} "
+          f"workers; wrote {args.output / f'{stem}_curves.png'} and {args.output / f'{stem}.json'}")
     return 0
 
 

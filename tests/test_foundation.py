@@ -140,14 +140,11 @@ PUBLISHER_SCRIPT = textwrap.dedent(
     msg.data = np.arange(1000, dtype=float).tolist()
     msg.mode = "paper"
     pub.publish(msg)
-    deadline = time.monotonic() + 30.0
-    while time.monotonic() < deadline and pub.get_subscription_count() == 0:
+    # Transient-local keeps the message for a late subscriber; stay up until the test ends
+    # this process, bounded in time so it can never outlive a failed test for long.
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)
-    # Stay up until the subscriber has gone (it has what it needs), bounded in time.
-    while time.monotonic() < deadline and pub.get_subscription_count() > 0:
-        rclpy.spin_once(node, timeout_sec=0.1)
-    node.destroy_node()
-    rclpy.shutdown()
     """
 )
 
@@ -174,10 +171,8 @@ def test_input_trajectory_between_two_processes_on_loopback():
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
-        try:
-            publisher.wait(timeout=20)
-        finally:
-            publisher.kill()
+        publisher.kill()
+        publisher.wait(timeout=20)
     assert received, "no InputTrajectory arrived from the other process within 30 s"
     msg = received[0]
     assert msg.trial_index == 5 and msg.num_samples == 500

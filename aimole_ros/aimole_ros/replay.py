@@ -8,7 +8,8 @@ Without any node running, the bag alone gives:
   built from the recorded reference and learner configuration, observes the recorded trial
   results in order (skipping aborted ones and ones the learner node rejects, as it does), and
   each input it proposes is compared with the recorded ``InputTrajectory`` for that trial. It
-  passes when every recorded input is reproduced within ``--tolerance`` (N m, max abs);
+  passes when every recorded input is reproduced within ``--tolerance`` (N m, max abs). Run it
+  with the learner's BLAS threading (``OPENBLAS_NUM_THREADS``): see :data:`DEFAULT_TOLERANCE`;
 - ``--publish``: every recorded message republished on its topic with its recorded QoS at the
   recorded pace (``--rate`` scales it), like ``ros2 bag play``; DDS discovery stays on the
   loopback interface unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise.
@@ -29,8 +30,11 @@ import numpy as np
 from aimole_ros.bag_reader import Bag
 from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
 
-#: Default verification tolerance [N m]: the re-run is the same computation on the same data,
-#: so only floating-point reordering (BLAS threads) may separate it from the recording.
+#: Default verification tolerance [N m]. The re-run is the same computation on the same data
+#: and reproduces the recording bit for bit (measured deviation 0) when it runs with the
+#: learner's BLAS threading (same machine, same ``OPENBLAS_NUM_THREADS``). With another
+#: setting, rounding differences are amplified by the learning update (measured: 3e-7 N m
+#: after one update, up to 1e2 N m after two), so no looser tolerance would be meaningful.
 DEFAULT_TOLERANCE = 1e-9
 
 
