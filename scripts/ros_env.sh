@@ -7,6 +7,11 @@ export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
 export PATH="$_aimole_root/.venv/bin:$PATH"
 export VIRTUAL_ENV="$_aimole_root/.venv"
 export MPLBACKEND="${MPLBACKEND:-Agg}"
+# One BLAS thread per process: the nodes share a small controller's cores, multi-threaded
+# OpenBLAS was measured far slower here under load, and the same thread count in the learner and
+# in `aimole replay --verify` keeps the floating-point results identical.
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
+export OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
 # The pip-installed ROS packages live in the venv prefix; the workspace overlays it.
 case ":${AMENT_PREFIX_PATH:-}:" in
   *":$_aimole_root/.venv:"*) ;;

@@ -57,6 +57,7 @@ from aimole_ros.conversions import (
     trial_result_from_msg,
 )
 from aimole_ros.parameters import declare_optional_floats
+from aimole_ros.node_main import node_arguments, spin_until_shutdown
 from aimole_ros.task_space import TipErrorMeter
 
 NODE_NAME = "learner"
@@ -232,11 +233,11 @@ class LearnerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the learner node until shut down (Ctrl-C / SIGINT / SIGTERM)."""
-    rclpy.init(args=sys.argv if args is None else args)
+    rclpy.init(args=node_arguments("learner", __doc__, args))
     node = None
     try:
         node = LearnerNode()
-        rclpy.spin(node)
+        spin_until_shutdown(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as error:

@@ -31,6 +31,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from aimole_ros import topics
 from aimole_ros.bag_writer import BagWriter
 from aimole_ros.message_definitions import message_class
+from aimole_ros.node_main import node_arguments, spin_until_shutdown
 
 NODE_NAME = "recorder"
 
@@ -103,10 +104,10 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Record until SIGINT or SIGTERM, then close the bag."""
-    rclpy.init(args=sys.argv if args is None else args)
+    rclpy.init(args=node_arguments("recorder", __doc__, args))
     node = RecorderNode()
     try:
-        rclpy.spin(node)
+        spin_until_shutdown(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -241,12 +241,12 @@ def run(arguments: argparse.Namespace) -> int:
     if not arguments.publish_only:
         try:
             experiment = RecordedExperiment.from_bag(bag)
-        except ValueError as error:
+            metrics = experiment_metrics(experiment)
+        except ValueError as error:  # not an experiment bag, or trials without a reference
             console.print(f"[red]{error}")
             return 2
         for line in experiment.rejected:
             console.print(f"[yellow]rejected: {line}")
-        metrics = experiment_metrics(experiment)
         console.print(learning_table(experiment, metrics))
         output = arguments.output or bag_path.resolve().parent / f"{bag_path.resolve().name}_replay"
         write_report(experiment, output, source=str(bag_path))

@@ -80,6 +80,7 @@ from aimole_ros.conversions import (
     reference_to_msg,
     trial_result_to_msg,
 )
+from aimole_ros.node_main import node_arguments
 from aimole_ros.parameters import declare_optional_array, declare_optional_floats
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
 
@@ -411,7 +412,8 @@ def main(args: list[str] | None = None) -> None:
     rclpy's own signal handlers are off: they would shut the context down before zero torque
     and the aborted trial result could be sent. SIGINT and SIGTERM raise ``KeyboardInterrupt``.
     """
-    rclpy.init(args=sys.argv if args is None else args, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=node_arguments("trial_manager", __doc__, args),
+               signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGTERM, _interrupt)
     code = EXIT_ABORTED
     node = None
