@@ -43,9 +43,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from aimole_core import AIMOLE  # noqa: E402
 from aimole_core.gaussian_process import default_bounds  # noqa: E402
 from aimole_core.rollout import rollout  # noqa: E402
+
+try:  # the improved mode's prediction rule (newer cores)
+    from aimole_core.rollout import anchored_rollout  # noqa: E402
+except ImportError:  # pragma: no cover - older core
+    anchored_rollout = None
 from baselines import (PdIlcGains, normalized_errors, pd_feedback, pd_type_ilc,  # noqa: E402
                        true_model_ilc, tune_pd_feedback, tune_pd_type_ilc)
-from sim_scara import ScaraArm, ScaraParams, forward_kinematics, reference_motions  # noqa: E402
+from sim_scara import (OUTPUT_MATRIX, ScaraArm, ScaraParams, forward_kinematics,  # noqa: E402
+                       reference_motions)
 from sim_scara.measurement import DEFAULT_ANGLE_NOISE  # noqa: E402
 
 SAMPLE_TIME = 0.01
@@ -145,6 +151,22 @@ def hyperparameters_at_bounds(model) -> list:
     return flagged
 
 
+def predicted_output(model, x: np.ndarray, u: np.ndarray, u_next: np.ndarray, report,
+                     mode: str) -> np.ndarray:
+    """The model's prediction of the next trial's output under ``u_next``.
+
+    The improved mode's own rule where the core has it (the deviation from the measured trial
+    propagated through the GP, :func:`aimole_core.rollout.anchored_rollout`); otherwise, and in
+    paper mode, the measured output plus the change of the open-loop GP roll-out.
+    """
+    output_matrix = OUTPUT_MATRIX
+    if mode != "paper" and anchored_rollout is not None:
+        states, _, _ = anchored_rollout(model, x, u, (u_next - u)[None])
+        return states[0, 1:] @ output_matrix.T
+    states, _, _ = rollout(model, x[0], u_next[None])
+    return x[1:] @ output_matrix.T + states[0, 1:] @ output_matrix.T - report.predicted_output
+
+
 def run_aimole(variant: Variant, reference_name: str, seed: int, mode: str | None) -> dict:
     """One AI-MOLE run (the loop of ``aimole_core.learn``) with per-trial diagnostics."""
     reference = reference_of(variant, reference_name)
@@ -167,10 +189,7 @@ def run_aimole(variant: Variant, reference_name: str, seed: int, mode: str | Non
         report, predicted_next = learner.last_report, None
         if learner.phase == "learning" and report is not None and trial < TRIALS - 1:
             u_next = learner.next_input()
-            states, _, _ = rollout(learner.model, x[0], u_next[None])
-            # the learner's own prediction rule: measured output plus the model's change
-            predicted_next = (outputs[-1] + states[0, 1:] @ arm.output_matrix.T
-                              - report.predicted_output)
+            predicted_next = predicted_output(learner.model, x, u, u_next, report, learner.mode)
             record.update(
                 damping_next=report.damping, constrained_next=report.constrained,
                 step_norm=float(np.linalg.norm(u_next - u)),
@@ -289,7 +308,8 @@ def table(results: dict, variant_name: str, methods, references) -> str:
                 continue
             cells = [_fmt([r[key] for r in runs]) for key in COLUMNS]
             if method == "pd_feedback":  # one tracking figure, no trials: eps shown under @15
-                cells = ["-", "-", "-", "-", cells[4], cells[5], cells[6], "-"]
+                tracking = _fmt([r["eps"][0] for r in runs])
+                cells = ["-", "-", "-", "-", tracking, cells[5], cells[6], "-"]
             probes = _fmt([r["probes"] for r in runs]) if "probes" in runs[0] else "-"
             wall = f"{np.mean([r['wall_s'] for r in runs]):.0f}"
             lines.append(f"| {LABELS[method]} | {reference_name} | {len(runs)} | "
@@ -412,6 +432,9 @@ def main(argv=None) -> int:
     parser.add_argument("--tag", default=None, help="file stem (default: learning / sweep)")
     parser.add_argument("--tuned-from", nargs="+", type=Path, default=[],
                         help="JSON files of earlier runs whose tuned baseline gains to reuse")
+    parser.add_argument("--reuse-tuned", nargs="+", default=["pd_ilc", "pd_feedback"],
+                        choices=["pd_ilc", "pd_feedback"],
+                        help="which baselines' gains --tuned-from supplies (default both)")
     parser.add_argument("--merge", nargs="+", type=Path, default=[],
                         help="JSON files of earlier runs to include in the table and plot")
     args = parser.parse_args(argv)
@@ -429,6 +452,7 @@ def main(argv=None) -> int:
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     args.output.mkdir(parents=True, exist_ok=True)
     _, tuned = load_results(args.tuned_from)
+    tuned = {key: gains for key, gains in tuned.items() if key[0] in args.reuse_tuned}
     merged, merged_tuned = load_results(args.merge)
     fingerprint = core_fingerprint()  # the core is imported now: workers fork with this code
     print(f"aimole_core sources {fingerprint}; {args.workers} workers; seeds {list(seeds)}",

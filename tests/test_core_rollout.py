@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from aimole_core.dynamics_model import GPDynamicsModel
-from aimole_core.rollout import lifted_jacobian, output_variance, rollout, rollout_with_jacobian
+from aimole_core.rollout import (anchored_rollout, lifted_jacobian, measured_linearisation,
+                                 output_variance, rollout, rollout_with_jacobian)
 from core_plants import NonlinearPlant3, one_blas_thread, single_blas_thread  # noqa: F401 (autouse fixture)
 
 
@@ -102,3 +103,22 @@ def test_lifted_jacobian_of_linear_dynamics_is_the_markov_matrix():
         for k in range(n):
             expected = (c @ np.linalg.matrix_power(model.a, i - k) @ model.b)[0, 0] if k <= i else 0.0
             assert p[i, k] == pytest.approx(expected, abs=1e-14)
+
+
+def test_anchored_prediction_reproduces_the_trial_and_its_jacobian_is_the_measured_linearisation(
+        fitted_model):
+    model, plant, trials = fitted_model
+    u, x = trials[-1]
+    n, r = u.shape
+    states, _, _ = anchored_rollout(model, x, u, np.zeros((1, n, r)))
+    np.testing.assert_allclose(states[0], x, rtol=0, atol=1e-12)
+    p = measured_linearisation(model, x, u, plant.c)
+    h = 1e-4
+    columns = []
+    for j in range(n * r):
+        e = np.zeros((1, n * r))
+        e[0, j] = h
+        plus = anchored_rollout(model, x, u, e.reshape(1, n, r))[0][0, 1:] @ plant.c.T
+        minus = anchored_rollout(model, x, u, -e.reshape(1, n, r))[0][0, 1:] @ plant.c.T
+        columns.append(((plus - minus) / (2 * h)).ravel())
+    np.testing.assert_allclose(p, np.array(columns).T, rtol=1e-5, atol=1e-7)

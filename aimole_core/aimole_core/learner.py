@@ -6,7 +6,7 @@ input is the next probe; afterwards every trial:
 
 1. train one GP per state on the last ``H = 3`` trials (:class:`.GPDynamicsModel`);
 2. roll the GP mean out from ``x_j(0)`` under ``u_j`` and linearise: ``P_j = d y_hat / d u``
-   (:mod:`.rollout`);
+   (:mod:`.rollout`; the trust-region mode linearises at the measured states instead);
 3. norm-optimal update with autonomous weights (:mod:`.norm_optimal`),
    ``u_{j+1} = u_j + (P^T W P + lambda S)^-1 P^T W e_j`` within the input limits, where
 
@@ -30,7 +30,7 @@ from .dynamics_model import GPDynamicsModel
 from .excitation import ExcitationSearch
 from .norm_optimal import (autonomous_weights, bounded_norm_optimal_delta, norm_optimal_deltas,
                            within_limits)
-from .rollout import rollout_with_jacobian
+from .rollout import measured_linearisation, rollout_with_jacobian
 from .trust_region import TrialContext, trust_region_damping
 from .validation import (as_finite_array, check_shape, validate_input_limits, validate_mode,
                          validate_output_matrix, validate_reference, validate_sample_time)
@@ -131,7 +131,9 @@ def learning_update(
     seconds["fit"] = time.perf_counter() - start
 
     start = time.perf_counter()
-    y_hat, p = rollout_with_jacobian(model, x[0], u, output_matrix)
+    y_hat, p_rollout = rollout_with_jacobian(model, x[0], u, output_matrix)
+    # paper: linearise along the open-loop roll-out; trust region: at the measured states
+    p = p_rollout if mode == "paper" else measured_linearisation(model, x, u, output_matrix)
     seconds["rollout"] = time.perf_counter() - start
 
     start = time.perf_counter()
@@ -145,7 +147,7 @@ def learning_update(
         damping = 1.0
         delta = norm_optimal_deltas(p, error, w_bar, s_bar, [damping])[0]
     else:
-        trial = TrialContext(model, x[0], u, measured, y_hat, reference, output_matrix, input_limits)
+        trial = TrialContext(model, x, u, measured, reference, output_matrix, input_limits)
         damping, delta, _ = trust_region_damping(trial, p, w_bar, s_bar)
     constrained = input_limits is not None and not within_limits(u + delta, input_limits)
     if constrained:

@@ -123,6 +123,64 @@ def rollout_with_jacobian(
     return states[0, 1:] @ output_matrix.T, lifted_jacobian(a[0], b[0], output_matrix)
 
 
+def anchored_rollout(
+    model: SteppableModel, x_measured: np.ndarray, u: np.ndarray, deltas: np.ndarray
+) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Predicted state trajectories for input changes, anchored on the measured trial.
+
+    Instead of simulating the model from ``x_0`` (where one-step model errors accumulate over
+    ``N`` steps), the model propagates only the *deviation* from the measured trajectory::
+
+        dx(0) = 0,   dx(n+1) = f(x_j(n) + dx(n), u_j(n) + delta(n)) - f(x_j(n), u_j(n))
+        x_pred(n) = x_j(n) + dx(n)
+
+    which reproduces the measured trial exactly for ``delta = 0`` and is nonlinear in
+    ``delta``. Its Jacobian at ``delta = 0`` is :func:`lifted_jacobian` of ``A_n, B_n`` taken
+    at the measured states (see :func:`measured_linearisation`).
+
+    Parameters
+    ----------
+    model : SteppableModel
+    x_measured : ndarray, shape (N+1, M)
+    u : ndarray, shape (N, R)
+        Applied input of the trial.
+    deltas : ndarray, shape (K, N, R)
+        Input changes.
+
+    Returns
+    -------
+    states : ndarray, shape (K, N+1, M)
+    a : ndarray, shape (K, N, M, M)
+        ``A_n`` along each predicted trajectory.
+    b : ndarray, shape (K, N, M, R)
+    """
+    base, _, _ = model.step(x_measured[:-1], u)
+    count, num_samples, num_inputs = deltas.shape
+    m = x_measured.shape[1]
+    states = np.empty((count, num_samples + 1, m))
+    a = np.empty((count, num_samples, m, m))
+    b = np.empty((count, num_samples, m, num_inputs))
+    states[:, 0] = x_measured[0]
+    for n in range(num_samples):
+        nxt, a[:, n], b[:, n] = model.step(states[:, n], u[n] + deltas[:, n])
+        states[:, n + 1] = x_measured[n + 1] + (nxt - base[n])
+    return states, a, b
+
+
+def measured_linearisation(
+    model: SteppableModel, x_measured: np.ndarray, u: np.ndarray, output_matrix: np.ndarray
+) -> np.ndarray:
+    """Lifted Jacobian of :func:`anchored_rollout` at ``delta = 0``: ``A_n, B_n`` at the
+    measured ``(x_j(n), u_j(n))``, one vectorised model call for all ``n``.
+
+    Returns
+    -------
+    ndarray, shape (O N, R N)
+    """
+    _, a, b = model.step(x_measured[:-1], u)
+    return lifted_jacobian(a, b, output_matrix)
+
+
 def output_variance(
     model: SteppableModel,
     states: np.ndarray,

@@ -7,11 +7,15 @@ learner picks, among a fixed logarithmic grid :data:`DAMPINGS` that contains 1, 
 the smallest *expected* weighted error of the next trial under the GP model::
 
     J(lambda) = sum_n sum_o w_bar_o ( (r - y_pred(lambda))_no^2 + var_no(lambda) )
-    y_pred(lambda) = y_j + y_hat(u_j + delta(lambda)) - y_hat(u_j)
+    y_pred(lambda) = C x_pred(lambda),  x_pred from :func:`.rollout.anchored_rollout`
 
-``y_hat`` is the nonlinear GP-mean roll-out (not the linearisation), so curvature the model knows
-of is accounted for, and ``var`` is the first-order propagated predictive variance of the
-outputs along that roll-out, which grows where the step leaves the data the GPs were trained on.
+``x_pred`` propagates, through the nonlinear GP mean, only the deviation from the measured trial
+(so a model that drifts when simulated open loop over ``N`` steps still predicts the measured
+trial exactly at ``delta = 0``), and ``var`` is the first-order propagated predictive variance
+of the outputs along it, which grows where the step leaves the data the GPs were trained on.
+In this mode ``P`` is the Jacobian of the same prediction at ``delta = 0``: the GP
+linearised at the measured states (:func:`.rollout.measured_linearisation`), rather than along
+the open-loop roll-out from ``x_0`` that the paper mode uses.
 Small first excitations thus give short steps where the model is unsure and long ones where
 it is confident, without a tuning parameter: the grid only discretises the search. Its ends
 span the path from nearly undamped Gauss-Newton (``1e-6``: directions whose scaled gain is
@@ -28,7 +32,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from .norm_optimal import norm_optimal_deltas
-from .rollout import SteppableModel, output_variance, rollout
+from .rollout import SteppableModel, anchored_rollout, output_variance
 
 #: Candidate dampings: decades from 1e-6 to 1e1 (1 = paper step included).
 DAMPINGS = 10.0 ** np.arange(-6.0, 1.01, 1.0)
@@ -42,24 +46,21 @@ class TrialContext:
     ----------
     model : SteppableModel
         GP dynamics trained on the last trials.
-    x0 : ndarray, shape (M,)
-        Measured initial state.
+    x_measured : ndarray, shape (N+1, M)
+        Measured states of the trial.
     u : ndarray, shape (N, R)
         Applied input.
     measured_output : ndarray, shape (N, O)
         ``y_j``.
-    predicted_output : ndarray, shape (N, O)
-        GP roll-out ``y_hat(u_j)``.
     reference : ndarray, shape (N, O)
     output_matrix : ndarray, shape (O, M)
     input_limits : (low, high) or None
     """
 
     model: SteppableModel
-    x0: np.ndarray
+    x_measured: np.ndarray
     u: np.ndarray
     measured_output: np.ndarray
-    predicted_output: np.ndarray
     reference: np.ndarray
     output_matrix: np.ndarray
     input_limits: Optional[Tuple[np.ndarray, np.ndarray]]
@@ -88,9 +89,8 @@ def expected_costs(trial: TrialContext, w_bar: np.ndarray, deltas: np.ndarray) -
     candidates = trial.u[None] + deltas
     if trial.input_limits is not None:
         candidates = np.clip(candidates, trial.input_limits[0], trial.input_limits[1])
-    states, a, _ = rollout(trial.model, trial.x0, candidates)
-    outputs = states[:, 1:] @ trial.output_matrix.T
-    predicted_next = trial.measured_output[None] + outputs - trial.predicted_output[None]
+    states, a, _ = anchored_rollout(trial.model, trial.x_measured, trial.u, candidates - trial.u[None])
+    predicted_next = states[:, 1:] @ trial.output_matrix.T
     mean_part = ((trial.reference[None] - predicted_next) ** 2 * w_bar).sum((1, 2))
     var = output_variance(trial.model, states, candidates, a, trial.output_matrix)
     return mean_part + (var * w_bar).sum((1, 2)), mean_part
