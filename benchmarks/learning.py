@@ -278,6 +278,7 @@ def run_job(method: str, variant: Variant, reference_name: str, seed: int, tuned
     else:
         raise ValueError(f"unknown method {method!r}")
     figures["wall_s"] = time.perf_counter() - start
+    figures["aimole_core_sha256"] = CORE_AT_IMPORT
     return figures
 
 
@@ -373,6 +374,7 @@ def load_results(paths) -> tuple:
         data = json.loads(Path(path).read_text())
         run = data.pop("_run", {})
         for key, value in data.items():
+            value.setdefault("aimole_core_sha256", run.get("aimole_core_sha256", "unrecorded"))
             method, variant, reference_name, seed = key.split(" | ")
             results[(method, variant, reference_name, int(seed))] = value
         for key, value in run.get("tuned", {}).items():
@@ -415,6 +417,10 @@ def run_all(chosen, references, methods, seeds, workers: int, tuned: dict) -> di
     return results
 
 
+#: The core this process imported (workers fork from it): stamped on every result.
+CORE_AT_IMPORT = core_fingerprint()
+
+
 def main(argv=None) -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -454,7 +460,7 @@ def main(argv=None) -> int:
     _, tuned = load_results(args.tuned_from)
     tuned = {key: gains for key, gains in tuned.items() if key[0] in args.reuse_tuned}
     merged, merged_tuned = load_results(args.merge)
-    fingerprint = core_fingerprint()  # the core is imported now: workers fork with this code
+    fingerprint = CORE_AT_IMPORT
     print(f"aimole_core sources {fingerprint}; {args.workers} workers; seeds {list(seeds)}",
           flush=True)
     start = time.perf_counter()
@@ -466,9 +472,12 @@ def main(argv=None) -> int:
 
     stem = args.tag or ("sweep" if args.sweep else "learning")
     names = [v.name for v in chosen]
+    cores = sorted({r.get("aimole_core_sha256", "unrecorded") for r in results.values()})
+    if len(cores) > 1:
+        print(f"WARNING: the table mixes results of different aimole_core sources {cores}")
     for name in names:
         seeds_seen = sorted({k[3] for k in results if k[1] == name})
-        print(f"\n### {name}: median / worst over seeds {seeds_seen}\n")
+        print(f"\n### {name}: median / worst over seeds {seeds_seen}; aimole_core {cores}\n")
         print(table(results, name, methods, references))
     for key, gains in sorted(tuned.items()):
         if key[1] in names and key[0] in methods:

@@ -90,3 +90,39 @@ def one_blas_thread():
     """Autouse fixture (import it into a test module) running each test with one BLAS thread."""
     with single_blas_thread():
         yield
+
+
+class StictionPlant:
+    """Two uncoupled joints with steep Coulomb friction and stiff end stops: ``M = 4``, ``R = O = 2``.
+
+    ``J ddq = u - b dq - tau_c tanh(dq / v_s) - k_stop (|q| - q_max)_+ sign(q)``: below the
+    break-away torque ``tau_c`` the joints barely creep, above it they accelerate freely, so the
+    response to the input amplitude is strongly super-linear (like a geared robot joint).
+    """
+
+    stop = 1.0  # end-stop position [rad]
+
+    def __init__(self, sample_time: float = 0.02) -> None:
+        self.ts = sample_time
+        self.c = np.hstack([np.eye(2), np.zeros((2, 2))])
+        self.x0 = np.zeros(4)
+        self.inertia, self.viscous = np.array([0.5, 0.2]), np.array([0.2, 0.1])
+        self.coulomb, self.creep = np.array([2.0, 1.0]), 0.005
+        self.noise = np.random.default_rng(5)
+
+    def run_trial(self, u: np.ndarray) -> np.ndarray:
+        x = np.empty((u.shape[0] + 1, 4))
+        x[0] = self.x0
+        q, dq = self.x0[:2].copy(), self.x0[2:].copy()
+        substeps = 20
+        h = self.ts / substeps
+        for n in range(u.shape[0]):
+            for _ in range(substeps):
+                penetration = np.maximum(np.abs(q) - self.stop, 0.0) * np.sign(q)
+                torque = (u[n] - self.viscous * dq - self.coulomb * np.tanh(dq / self.creep)
+                          - 2e3 * penetration)
+                dq = dq + h * torque / self.inertia
+                q = q + h * dq
+            x[n + 1] = np.concatenate([q, dq])
+        return x + np.concatenate([1e-4 * self.noise.standard_normal((x.shape[0], 2)),
+                                   np.zeros((x.shape[0], 2))], axis=1)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aimole_core.excitation import (DETECTION_SNR, ExcitationSearch, lowpass_noise, noise_std_estimate,
+from aimole_core.excitation import (DETECTION_SNR, MAX_GROWTH, ExcitationSearch, lowpass_noise, noise_std_estimate,
                                     significant_frequency)
 
 TS = 0.01
@@ -65,12 +65,12 @@ def run_search(plant, limits=None):
 
 
 def test_probing_raises_the_excitation_until_the_response_clearly_exceeds_the_noise():
-    search, probes = run_search(IntegratorPlant(gain=0.5, noise=1e-3))
+    search, probes = run_search(IntegratorPlant(gain=0.5, noise=5e-4))
     assert len(probes) >= 2
     assert np.all(search.last_snr >= DETECTION_SNR)
     stds = [p.std() for p in probes]
     assert all(b > a for a, b in zip(stds, stds[1:]))
-    np.testing.assert_allclose(search.noise_std, 1e-3, rtol=0.25)
+    np.testing.assert_allclose(search.noise_std, 5e-4, rtol=0.25)
 
 
 def test_probes_respect_input_limits_and_stop_when_saturated():
@@ -79,3 +79,22 @@ def test_probes_respect_input_limits_and_stop_when_saturated():
     for p in probes:
         assert np.all(p >= low) and np.all(p <= high)
     assert search.finished and len(probes) <= 6
+
+
+def test_on_a_stiction_plant_the_excitation_grows_at_most_by_the_documented_factor():
+    from core_plants import StictionPlant
+
+    plant = StictionPlant()
+    t = np.arange(60) * plant.ts
+    reference = np.stack([0.5 * np.sin(np.pi * t / t[-1]) ** 2, -0.3 * np.sin(np.pi * t / t[-1]) ** 2], 1)
+    limits = (np.array([-20.0, -10.0]), np.array([20.0, 10.0]))
+    search = ExcitationSearch(reference, plant.ts, 2, limits, seed=0)
+    stds = []
+    while not search.finished:
+        u = search.next_probe()
+        stds.append(u.std(0))
+        x = plant.run_trial(u)
+        search = search.proposal_after(x[1:, :2], x[0, :2])
+    assert len(stds) >= 2  # the first probe (1 % of the range) is below break-away
+    growth = np.array(stds[1:]) / np.array(stds[:-1])
+    assert np.all(growth <= MAX_GROWTH * (1 + 1e-9)), growth

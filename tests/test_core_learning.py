@@ -92,3 +92,42 @@ def test_public_attributes_describe_the_learner():
     assert learner.num_trials == 4 == len(learner.normalized_errors)
     assert learner.phase == "learning" and learner.last_update_seconds > 0.0
     assert learner.noise_std.shape == (2,)
+
+
+def test_trust_region_learning_on_a_stiction_plant_stays_finite_and_off_the_end_stops():
+    from core_plants import StictionPlant
+
+    plant = StictionPlant()
+    t = np.arange(1, 61) / 60
+    reference = np.stack([0.5 * np.sin(np.pi * t) ** 2, -0.3 * np.sin(np.pi * t) ** 2], 1)
+    limits = (np.array([-20.0, -10.0]), np.array([20.0, 10.0]))
+    result = learn(plant, reference, plant.c, plant.ts, trials=7, input_limits=limits)
+    assert all(np.all(np.isfinite(u)) for u in result.inputs)
+    # every learned trial stays clear of the end stops (at twice the reference's excursion)
+    assert max(np.abs(x[:, :2]).max() for x in result.states) < plant.stop
+    learning = [e for e, phase in zip(result.normalized_errors, result.phases) if phase == "learning"]
+    assert learning and min(learning) < 1.0
+
+
+def test_a_degenerate_jacobian_never_lets_a_non_finite_step_out():
+    from aimole_core.learner import learning_update
+    import aimole_core.learner as learner_module
+
+    plant = LinearPlant()
+    reference = smooth_reference(30, [0.3, -0.2], plant.c @ plant.x0)
+    u = 0.1 * np.sin(np.arange(30)[:, None] * np.array([0.2, 0.3]))
+    trials = [(u, plant.run_trial(u)), (2 * u, plant.run_trial(2 * u))]
+    real = learner_module.measured_linearisation
+
+    def exploding(*args):
+        p = real(*args)
+        p[-2:, :2] = np.inf  # what an unstable contact-stiff model produces over a long trial
+        return p * 1e300
+
+    learner_module.measured_linearisation = exploding
+    try:
+        u_next, _, report = learning_update(trials, reference, plant.c, None, "trust_region", 0)
+    finally:
+        learner_module.measured_linearisation = real
+    assert np.all(np.isfinite(u_next))
+    assert np.isfinite(report.damping) and 0.0 < report.step_scale <= 1.0

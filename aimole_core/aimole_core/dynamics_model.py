@@ -122,6 +122,16 @@ class GPDynamicsModel:
         return [gp.hyperparameters.to_log() for gp in self.gps]
 
     @property
+    def prior_variances(self) -> np.ndarray:
+        """Signal (prior) variance of each state GP's latent function, original units, ``(M,)``.
+
+        The latent variance far from all training data; :meth:`latent_variance` relative to it
+        says how much of a prediction still comes from data (0) rather than the prior (1).
+        """
+        self._require_fit()
+        return self.signal_variances * self.y_std**2
+
+    @property
     def noise_variances(self) -> np.ndarray:
         """Learned noise variance of each state's target, original units, shape ``(M,)``."""
         return np.array([gp.hyperparameters.noise_variance * gp.y_std**2 for gp in self.gps])

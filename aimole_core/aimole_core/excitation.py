@@ -9,9 +9,18 @@
    noise of every output from that trial itself (the white-noise floor of the spectrum above
    the excited band, Hann-windowed) and the response's signal-to-noise ratio on the
    sample-to-sample changes of the output, the quantity the increment GPs learn from. Probing
-   stops when every output's ratio reaches :data:`DETECTION_SNR`; otherwise ``sigma_I`` is
-   scaled towards :data:`TARGET_SNR` assuming a linear response (at least x2, at most x100 per
-   trial). Probes are never made larger than the task: the scale-up is capped so the predicted
+   stops when every output's ratio reaches :data:`DETECTION_SNR`; otherwise ``sigma_I`` grows
+   by ``g = clip(TARGET_SNR / SNR, MIN_GROWTH, MAX_GROWTH)`` per probe::
+
+       sigma_I(k+1) = g * sigma_I(k),   MIN_GROWTH = 2 <= g <= MAX_GROWTH = 3
+
+   The growth is *not* extrapolated from the measured ratio (which assumes a linear response):
+   below a friction break-away (stiction) the response is far weaker than linear, so a x100
+   step computed from a barely detectable probe moves the plant by a large fraction of its
+   range. A factor of at most 3 per probe (about 10 dB, half a decade of power) keeps every
+   probe's input within three times that of a probe whose response was already measured,
+   at the price of ``log_3`` of the needed amplification in probes.
+   Probes are never made larger than the task: the scale-up is capped so the predicted
    output excursion stays below :data:`RESPONSE_CAP` times the reference's own excursion from
    the start, and probing stops once a probe reaches it (with very noisy sensors the ratio
    target would otherwise demand motions larger than the reference). Probe trials are trials:
@@ -31,12 +40,13 @@ SIGNIFICANT_ENERGY = 0.99
 DETECTION_SNR = 3.0
 #: Scale-up aims at this ratio so the next probe passes despite a nonlinear response.
 TARGET_SNR = 10.0
-#: Growth of ``sigma_I`` per probe, bounded so one bad estimate cannot explode the input.
-MIN_GROWTH, MAX_GROWTH = 2.0, 100.0
+#: Growth of ``sigma_I`` per probe: never extrapolated linearly from a weak (possibly
+#: sub-break-away) response; at most x3 (a third of a decade) per probe, see the module notes.
+MIN_GROWTH, MAX_GROWTH = 2.0, 3.0
 #: Largest probe response as a fraction of the reference's RMS excursion from the start output.
 RESPONSE_CAP = 0.25
 #: Probing ends after this many probes even if the response stays weak (learning then starts).
-MAX_PROBES = 6
+MAX_PROBES = 8
 #: First probe's standard deviation relative to the admissible half range (or absolute).
 INITIAL_RELATIVE_STD = 1e-2
 INITIAL_ABSOLUTE_STD = 1e-2

@@ -11,8 +11,10 @@ input is the next probe; afterwards every trial:
    ``u_{j+1} = u_j + (P^T W P + lambda S)^-1 P^T W e_j`` within the input limits, where
 
    * mode ``"paper"``: ``lambda = 1``, the literal method;
-   * mode ``"trust_region"`` (default, see :mod:`.trust_region`): ``lambda`` minimises the GP's
-     expected next-trial error along the trust-region path.
+   * mode ``"trust_region"`` (default, see :mod:`.trust_region`): ``lambda`` (and, if needed, a
+     shortening ``2^-k`` of the step) minimises the GP's expected next-trial error among the
+     steps whose predicted trajectory stays where the GPs have data (latent variance at most
+     half the prior variance).
 
 The learner always learns from what was applied (``u_applied``), which may differ from its
 proposal. Everything is deterministic given ``seed`` and the observations.
@@ -31,7 +33,7 @@ from .excitation import ExcitationSearch
 from .norm_optimal import (autonomous_weights, bounded_norm_optimal_delta, norm_optimal_deltas,
                            within_limits)
 from .rollout import measured_linearisation, rollout_with_jacobian
-from .trust_region import TrialContext, trust_region_damping
+from .trust_region import TrialContext, explored_range, trust_region_damping
 from .validation import (as_finite_array, check_shape, validate_input_limits, validate_mode,
                          validate_output_matrix, validate_reference, validate_sample_time)
 
@@ -58,12 +60,16 @@ class UpdateReport:
         Wall time of ``fit``, ``rollout`` (roll-out and Jacobian), ``weights`` and ``step``.
     predicted_output : ndarray
         GP roll-out ``y_hat(u_j)``.
+    step_scale : float
+        Shortening of the damped step (1, or ``2^-k`` when the trust-region mode found no
+        damping whose predicted trajectory stays where the GPs have data).
     """
 
     damping: float
     constrained: bool
     seconds: Dict[str, float]
     predicted_output: np.ndarray
+    step_scale: float = 1.0
 
 
 @dataclass
@@ -137,25 +143,36 @@ def learning_update(
     seconds["rollout"] = time.perf_counter() - start
 
     start = time.perf_counter()
-    w_bar, s_bar = autonomous_weights(p, num_outputs, u.shape[1])
+    if not np.all(np.isfinite(p)):
+        # a degenerate (e.g. unstable, contact-stiff) model: keep what is finite, so the step
+        # stays finite and the trust region judges it by the roll-out
+        p = np.where(np.isfinite(p), p, 0.0)
+    with np.errstate(all="ignore"):
+        w_bar, s_bar = autonomous_weights(p, num_outputs, u.shape[1])
+    if not (np.all(np.isfinite(w_bar)) and np.all(np.isfinite(s_bar)) and np.all(s_bar > 0.0)):
+        w_bar, s_bar = np.ones(num_outputs), np.ones(u.shape[1])  # no scale to normalise by
     seconds["weights"] = time.perf_counter() - start
 
     start = time.perf_counter()
     measured = x[1:] @ output_matrix.T
     error = reference - measured
+    scale = 1.0
     if mode == "paper":
         damping = 1.0
         delta = norm_optimal_deltas(p, error, w_bar, s_bar, [damping])[0]
     else:
-        trial = TrialContext(model, x, u, measured, reference, output_matrix, input_limits)
-        damping, delta, _ = trust_region_damping(trial, p, w_bar, s_bar)
+        regressors, _ = GPDynamicsModel.training_data(trials[-HISTORY_LENGTH:], increments=False)
+        trial = TrialContext(model, x, u, measured, reference, output_matrix, input_limits,
+                             explored_range(regressors))
+        damping, scale, delta, _ = trust_region_damping(trial, p, w_bar, s_bar)
     constrained = input_limits is not None and not within_limits(u + delta, input_limits)
     if constrained:
-        # the same cost minimised inside the box, not the free step clipped
-        delta = bounded_norm_optimal_delta(p, error, u, w_bar, s_bar, input_limits, damping)
-    u_next = u + delta
+        # the same cost minimised inside the box, not the free step clipped; shortening it
+        # keeps u + scale * delta inside the (convex) box
+        delta = scale * bounded_norm_optimal_delta(p, error, u, w_bar, s_bar, input_limits, damping)
+    u_next = u + delta if np.all(np.isfinite(delta)) else u.copy()
     seconds["step"] = time.perf_counter() - start
-    return u_next, model, UpdateReport(damping, bool(constrained), seconds, y_hat)
+    return u_next, model, UpdateReport(damping, bool(constrained), seconds, y_hat, scale)
 
 
 class AIMOLE:

@@ -19,7 +19,7 @@ Predictive uncertainty is propagated to first order along the mean roll-out::
 
 from __future__ import annotations
 
-from typing import Protocol, Tuple
+from typing import Optional, Protocol, Tuple
 
 import numpy as np
 
@@ -39,6 +39,11 @@ class SteppableModel(Protocol):
 
     def latent_variance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Batch predictive variance of the next state."""
+        ...
+
+    @property
+    def prior_variances(self) -> np.ndarray:
+        """Latent variance far from the data, per state."""
         ...
 
 
@@ -181,6 +186,37 @@ def measured_linearisation(
     return lifted_jacobian(a, b, output_matrix)
 
 
+def sampled_latent_variance(
+    model: SteppableModel,
+    states: np.ndarray,
+    inputs: np.ndarray,
+    max_variance_points: int = VARIANCE_POINTS,
+) -> Tuple[np.ndarray, np.ndarray]:
+    """GP latent variance at (at most) ``max_variance_points`` evenly spaced steps of roll-outs.
+
+    Parameters
+    ----------
+    model : SteppableModel
+    states : ndarray, shape (K, N+1, M)
+    inputs : ndarray, shape (K, N, R)
+    max_variance_points : int
+
+    Returns
+    -------
+    steps : ndarray of int, shape (S,)
+        The evaluated time steps.
+    variance : ndarray, shape (K, S, M)
+        ``var_f(x(n), u(n))`` at those steps.
+    """
+    count, num_samples, num_inputs = inputs.shape
+    m = states.shape[2]
+    steps = np.unique(np.round(np.linspace(0, num_samples - 1, min(num_samples, max_variance_points))).astype(int))
+    at_steps = model.latent_variance(
+        states[:, steps].reshape(-1, m), inputs[:, steps].reshape(-1, num_inputs)
+    ).reshape(count, steps.size, m)
+    return steps, at_steps
+
+
 def output_variance(
     model: SteppableModel,
     states: np.ndarray,
@@ -188,6 +224,7 @@ def output_variance(
     a: np.ndarray,
     output_matrix: np.ndarray,
     max_variance_points: int = VARIANCE_POINTS,
+    sampled: Optional[Tuple[np.ndarray, np.ndarray]] = None,
 ) -> np.ndarray:
     """First-order propagated predictive variance of the outputs along mean roll-outs.
 
@@ -206,6 +243,8 @@ def output_variance(
     output_matrix : ndarray, shape (O, M)
     max_variance_points : int
         Steps at which the GP variance is evaluated exactly.
+    sampled : (steps, variance), optional
+        :func:`sampled_latent_variance` of the same roll-outs, if already computed.
 
     Returns
     -------
@@ -214,10 +253,9 @@ def output_variance(
     """
     count, num_samples, num_inputs = inputs.shape
     m = states.shape[2]
-    steps = np.unique(np.round(np.linspace(0, num_samples - 1, min(num_samples, max_variance_points))).astype(int))
-    at_steps = model.latent_variance(
-        states[:, steps].reshape(-1, m), inputs[:, steps].reshape(-1, num_inputs)
-    ).reshape(count, steps.size, m)
+    if sampled is None:
+        sampled = sampled_latent_variance(model, states, inputs, max_variance_points)
+    steps, at_steps = sampled
     all_steps = np.arange(num_samples)
     step_var = np.empty((count, num_samples, m))
     for k in range(count):

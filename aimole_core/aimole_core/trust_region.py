@@ -22,6 +22,29 @@ span the path from nearly undamped Gauss-Newton (``1e-6``: directions whose scal
 below 1e-3 of the largest stay damped) to a step ten times shorter than the paper's (``1e1``;
 ``lambda = 1`` already halves only the dominant error component per trial). Zero (stay put)
 is not a candidate: repeating a trial teaches the model nothing new.
+
+Confidence region. The expected cost trusts the GP mean wherever the roll-out goes, and a
+model learned from a small excitation extrapolates badly (on a robot: straight into an end
+stop). A candidate is therefore only admissible if its predicted trajectory stays where the
+GPs have data, measured by the GPs' own variance relative to their prior (signal) variance::
+
+    novelty(delta) = max_n max_m  var_f_m(x_pred(n), u(n) + delta(n)) / sigma_f_m^2  <=  1/2
+
+``var_f / sigma_f^2`` is 0 on dense data and tends to 1 far from it; 1/2 is where a
+prediction is as much prior as data (about one length scale from the nearest samples).
+A GP that finds a dimension irrelevant (a long length scale) stays confident far along it,
+although the plant may not be (friction break-away, an end stop the data never touched), so
+the predicted regressors ``v = [x_pred(n); u(n) + delta(n)]`` must also stay within the
+training data's range widened by its own span, ``lo - (hi - lo) <= v <= hi + (hi - lo)`` per
+dimension: each trial can at most triple the explored span of any state or input. The
+region grows by itself as each trial adds data along the path actually flown. If no damping
+is admissible, the most damped step is shortened by halving, ``2^-k delta(lambda_max)``,
+``k = 1 ..`` :data:`MAX_HALVINGS`, and the longest admissible one is taken (the shortest if
+none is: a small step still adds data next to the last trial, never a zero step). When the
+least damped admissible decade ``lambda_i`` has an inadmissible neighbour, the dampings
+``lambda_i 10^(-k/4)``, ``k = 1 ..`` :data:`REFINEMENTS`, are tried as well, so the step
+reaches the region's edge to within a quarter decade of ``lambda``. Each
+candidate is judged by the nonlinear GP roll-out itself, not by its linearisation.
 """
 
 from __future__ import annotations
@@ -32,10 +55,16 @@ from typing import Optional, Tuple
 import numpy as np
 
 from .norm_optimal import norm_optimal_deltas
-from .rollout import SteppableModel, anchored_rollout, output_variance
+from .rollout import SteppableModel, anchored_rollout, output_variance, sampled_latent_variance
 
 #: Candidate dampings: decades from 1e-6 to 1e1 (1 = paper step included).
 DAMPINGS = 10.0 ** np.arange(-6.0, 1.01, 1.0)
+#: Admissible share of the GP prior variance along the predicted trajectory (see module notes).
+CONFIDENCE_SHARE = 0.5
+#: Dampings tried between the least damped admissible decade and the next one (quarter decades).
+REFINEMENTS = 3
+#: Halvings of the most damped step tried when no damping is admissible (down to 2^-10 ~ 1e-3).
+MAX_HALVINGS = 10
 
 
 @dataclass(frozen=True)
@@ -55,6 +84,9 @@ class TrialContext:
     reference : ndarray, shape (N, O)
     output_matrix : ndarray, shape (O, M)
     input_limits : (low, high) or None
+    explored : (low, high) or None
+        Per-dimension range of the training regressors ``[x; u]``, shape ``(M + R,)`` each
+        (see :func:`explored_range`); None skips the range test.
     """
 
     model: SteppableModel
@@ -64,10 +96,31 @@ class TrialContext:
     reference: np.ndarray
     output_matrix: np.ndarray
     input_limits: Optional[Tuple[np.ndarray, np.ndarray]]
+    explored: Optional[Tuple[np.ndarray, np.ndarray]] = None
 
 
-def expected_costs(trial: TrialContext, w_bar: np.ndarray, deltas: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """Expected weighted squared error of the next trial for each candidate step.
+def explored_range(regressors: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Admissible regressor range: the training data's range widened by its own span.
+
+    ``[lo - (hi - lo), hi + (hi - lo)]`` per dimension of ``v = [x; u]``: a trial may at most
+    triple the explored span of any state or input (see the module notes).
+
+    Parameters
+    ----------
+    regressors : ndarray, shape (P, M + R)
+
+    Returns
+    -------
+    low, high : ndarray, shape (M + R,)
+    """
+    lo, hi = regressors.min(0), regressors.max(0)
+    return lo - (hi - lo), hi + (hi - lo)
+
+
+def expected_costs(
+    trial: TrialContext, w_bar: np.ndarray, deltas: np.ndarray
+) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Expected weighted squared error of the next trial, and model novelty, per candidate.
 
     Candidates that leave the input limits are judged at their projection into the limits
     (the bounded step that is finally applied is close to it).
@@ -83,23 +136,41 @@ def expected_costs(trial: TrialContext, w_bar: np.ndarray, deltas: np.ndarray) -
     Returns
     -------
     costs : ndarray, shape (K,)
+        ``J`` of the module notes (``inf`` where the prediction is not finite).
     mean_part : ndarray, shape (K,)
         The squared-error part alone (without variance), for diagnostics.
+    novelty : ndarray, shape (K,)
+        Largest ``var_f / sigma_f^2`` along the predicted trajectory (``inf`` if not finite or
+        if the predicted regressors leave ``trial.explored``).
     """
     candidates = trial.u[None] + deltas
     if trial.input_limits is not None:
         candidates = np.clip(candidates, trial.input_limits[0], trial.input_limits[1])
-    states, a, _ = anchored_rollout(trial.model, trial.x_measured, trial.u, candidates - trial.u[None])
-    predicted_next = states[:, 1:] @ trial.output_matrix.T
-    mean_part = ((trial.reference[None] - predicted_next) ** 2 * w_bar).sum((1, 2))
-    var = output_variance(trial.model, states, candidates, a, trial.output_matrix)
-    return mean_part + (var * w_bar).sum((1, 2)), mean_part
+    with np.errstate(all="ignore"):  # a diverging candidate shows up as inf/nan, judged below
+        states, a, _ = anchored_rollout(trial.model, trial.x_measured, trial.u, candidates - trial.u[None])
+        states = np.where(np.isfinite(states), states, np.inf)
+        finite = np.all(np.isfinite(states), axis=(1, 2)) & np.all(np.isfinite(a), axis=(1, 2, 3))
+        safe_states = np.where(finite[:, None, None], states, trial.x_measured[None])
+        safe_a = np.where(finite[:, None, None, None], a, 0.0)
+        predicted_next = safe_states[:, 1:] @ trial.output_matrix.T
+        mean_part = ((trial.reference[None] - predicted_next) ** 2 * w_bar).sum((1, 2))
+        sampled = sampled_latent_variance(trial.model, safe_states, candidates)
+        var = output_variance(trial.model, safe_states, candidates, safe_a, trial.output_matrix,
+                              sampled=sampled)
+        costs = mean_part + (var * w_bar).sum((1, 2))
+        novelty = (sampled[1] / trial.model.prior_variances).max(axis=(1, 2))
+        if trial.explored is not None:
+            v = np.concatenate([safe_states[:, :-1], candidates], axis=2)
+            outside = np.any((v < trial.explored[0]) | (v > trial.explored[1]), axis=(1, 2))
+            novelty = np.where(outside, np.inf, novelty)
+    bad = ~finite | ~np.isfinite(costs) | ~np.isfinite(novelty)
+    return np.where(bad, np.inf, costs), np.where(bad, np.inf, mean_part), np.where(bad, np.inf, novelty)
 
 
 def trust_region_damping(
     trial: TrialContext, p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray
-) -> Tuple[float, np.ndarray, np.ndarray]:
-    """Damping with the smallest expected next-trial error, and its unconstrained step.
+) -> Tuple[float, float, np.ndarray, np.ndarray]:
+    """Admissible step with the smallest expected next-trial error (see the module notes).
 
     Parameters
     ----------
@@ -112,12 +183,43 @@ def trust_region_damping(
     Returns
     -------
     damping : float
+        ``lambda`` of the chosen step.
+    scale : float
+        Its shortening factor (1, or ``2^-k`` when no full damped step is admissible).
     delta : ndarray, shape (N, R)
-        Unconstrained step for that damping.
-    costs : ndarray, shape (len(DAMPINGS),)
+        Unconstrained chosen step, ``scale * delta(lambda)``.
+    costs : ndarray, shape (K,)
+        Expected cost of each candidate (decades, halvings, then any refinements), ``inf`` if
+        not admissible.
     """
     error = trial.reference - trial.measured_output
-    deltas = norm_optimal_deltas(p, error, w_bar, s_bar, DAMPINGS)
-    costs, _ = expected_costs(trial, w_bar, deltas)
-    best = int(np.argmin(costs))
-    return float(DAMPINGS[best]), deltas[best], costs
+    with np.errstate(all="ignore"):
+        deltas = norm_optimal_deltas(p, error, w_bar, s_bar, DAMPINGS)
+    # a degenerate model (non-finite or absurd P) must never let a non-finite step out
+    deltas = np.where(np.all(np.isfinite(deltas), axis=(1, 2))[:, None, None], deltas, 0.0)
+    halvings = 0.5 ** np.arange(1, MAX_HALVINGS + 1)
+    candidates = np.concatenate([deltas, halvings[:, None, None] * deltas[-1][None]])
+    dampings = np.concatenate([DAMPINGS, np.full(MAX_HALVINGS, DAMPINGS[-1])])
+    scales = np.concatenate([np.ones(DAMPINGS.size), halvings])
+    costs, _, novelty = expected_costs(trial, w_bar, candidates)
+    admissible = novelty <= CONFIDENCE_SHARE
+    first = int(np.argmax(admissible[:DAMPINGS.size])) if np.any(admissible[:DAMPINGS.size]) else 0
+    if first > 0:
+        # the region's edge lies between two decades: refine at quarter decades towards it
+        finer = DAMPINGS[first] * 10.0 ** (-np.arange(1, REFINEMENTS + 1) / (REFINEMENTS + 1))
+        with np.errstate(all="ignore"):
+            extra = norm_optimal_deltas(p, error, w_bar, s_bar, finer)
+        extra = np.where(np.all(np.isfinite(extra), axis=(1, 2))[:, None, None], extra, 0.0)
+        extra_costs, _, extra_novelty = expected_costs(trial, w_bar, extra)
+        candidates = np.concatenate([candidates, extra])
+        dampings = np.concatenate([dampings, finer])
+        scales = np.concatenate([scales, np.ones(finer.size)])
+        costs = np.concatenate([costs, extra_costs])
+        admissible = np.concatenate([admissible, extra_novelty <= CONFIDENCE_SHARE])
+    if np.any(admissible):
+        costs = np.where(admissible, costs, np.inf)
+        best = int(np.argmin(costs))
+    else:
+        best = DAMPINGS.size + MAX_HALVINGS - 1  # the shortest step: new data next to the trial
+        costs = np.full_like(costs, np.inf)
+    return float(dampings[best]), float(scales[best]), candidates[best], costs
