@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aimole_core.excitation import (DETECTION_SNR, MAX_GROWTH, ExcitationSearch, lowpass_noise, noise_std_estimate,
+from aimole_core.excitation import (DETECTION_SNR, MAX_PROBES, PROBE_GROWTH, ExcitationSearch, lowpass_noise, noise_std_estimate,
                                     significant_frequency)
 
 TS = 0.01
@@ -78,7 +78,7 @@ def test_probes_respect_input_limits_and_stop_when_saturated():
     search, probes = run_search(IntegratorPlant(gain=0.01, noise=1e-2), (low, high))
     for p in probes:
         assert np.all(p >= low) and np.all(p <= high)
-    assert search.finished and len(probes) <= 6
+    assert search.finished and len(probes) <= MAX_PROBES
 
 
 def test_on_a_stiction_plant_the_excitation_grows_at_most_by_the_documented_factor():
@@ -97,4 +97,4 @@ def test_on_a_stiction_plant_the_excitation_grows_at_most_by_the_documented_fact
         search = search.proposal_after(x[1:, :2], x[0, :2])
     assert len(stds) >= 2  # the first probe (1 % of the range) is below break-away
     growth = np.array(stds[1:]) / np.array(stds[:-1])
-    assert np.all(growth <= MAX_GROWTH * (1 + 1e-9)), growth
+    assert np.all(growth <= PROBE_GROWTH * (1 + 1e-9)), growth

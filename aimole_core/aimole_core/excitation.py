@@ -9,17 +9,18 @@
    noise of every output from that trial itself (the white-noise floor of the spectrum above
    the excited band, Hann-windowed) and the response's signal-to-noise ratio on the
    sample-to-sample changes of the output, the quantity the increment GPs learn from. Probing
-   stops when every output's ratio reaches :data:`DETECTION_SNR`; otherwise ``sigma_I`` grows
-   by ``g = clip(TARGET_SNR / SNR, MIN_GROWTH, MAX_GROWTH)`` per probe::
+   stops when every output's ratio reaches :data:`DETECTION_SNR`; otherwise ``sigma_I``
+   doubles (:data:`PROBE_GROWTH`)::
 
-       sigma_I(k+1) = g * sigma_I(k),   MIN_GROWTH = 2 <= g <= MAX_GROWTH = 3
+       sigma_I(k+1) = 2 sigma_I(k)
 
    The growth is *not* extrapolated from the measured ratio (which assumes a linear response):
    below a friction break-away (stiction) the response is far weaker than linear, so a x100
    step computed from a barely detectable probe moves the plant by a large fraction of its
-   range. A factor of at most 3 per probe (about 10 dB, half a decade of power) keeps every
-   probe's input within three times that of a probe whose response was already measured,
-   at the price of ``log_3`` of the needed amplification in probes.
+   range. Doubling (6 dB per probe) keeps every probe's input within twice that of a probe
+   whose response was already measured; :data:`MAX_PROBES` = 8 still spans ``2^7 = 128``
+   times the first probe, more than the factor 100 from the first probe (1 % of the half
+   range) to the full input range.
    Probes are never made larger than the task: the scale-up is capped so the predicted
    output excursion stays below :data:`RESPONSE_CAP` times the reference's own excursion from
    the start, and probing stops once a probe reaches it (with very noisy sensors the ratio
@@ -38,14 +39,13 @@ from scipy.signal import butter, sosfiltfilt
 SIGNIFICANT_ENERGY = 0.99
 #: "Clearly exceeds the noise": response increments at least this many noise standard deviations.
 DETECTION_SNR = 3.0
-#: Scale-up aims at this ratio so the next probe passes despite a nonlinear response.
-TARGET_SNR = 10.0
 #: Growth of ``sigma_I`` per probe: never extrapolated linearly from a weak (possibly
-#: sub-break-away) response; at most x3 (a third of a decade) per probe, see the module notes.
-MIN_GROWTH, MAX_GROWTH = 2.0, 3.0
+#: sub-break-away) response; doubling per probe, see the module notes.
+PROBE_GROWTH = 2.0
 #: Largest probe response as a fraction of the reference's RMS excursion from the start output.
 RESPONSE_CAP = 0.25
-#: Probing ends after this many probes even if the response stays weak (learning then starts).
+#: Probing ends after this many probes even if the response stays weak (learning then starts);
+#: 2^(8-1) = 128 > 100 lets doubling probes reach the full range from 1 % of it.
 MAX_PROBES = 8
 #: First probe's standard deviation relative to the admissible half range (or absolute).
 INITIAL_RELATIVE_STD = 1e-2
@@ -240,7 +240,6 @@ class ExcitationSearch:
             new.finished = True
             new._next = None
             return new
-        growth = MAX_GROWTH if worst <= 0.0 else float(np.clip(TARGET_SNR / worst, MIN_GROWTH, MAX_GROWTH))
-        new.scale = self.applied_std * min(growth, room_to_cap)
+        new.scale = self.applied_std * min(PROBE_GROWTH, room_to_cap)
         new._next = new._probe(new.scale)
         return new

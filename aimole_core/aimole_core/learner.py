@@ -33,7 +33,7 @@ from .excitation import ExcitationSearch
 from .norm_optimal import (autonomous_weights, bounded_norm_optimal_delta, norm_optimal_deltas,
                            within_limits)
 from .rollout import measured_linearisation, rollout_with_jacobian
-from .trust_region import TrialContext, explored_range, trust_region_damping
+from .trust_region import TrialContext, trust_region_damping
 from .validation import (as_finite_array, check_shape, validate_input_limits, validate_mode,
                          validate_output_matrix, validate_reference, validate_sample_time)
 
@@ -161,9 +161,7 @@ def learning_update(
         damping = 1.0
         delta = norm_optimal_deltas(p, error, w_bar, s_bar, [damping])[0]
     else:
-        regressors, _ = GPDynamicsModel.training_data(trials[-HISTORY_LENGTH:], increments=False)
-        trial = TrialContext(model, x, u, measured, reference, output_matrix, input_limits,
-                             explored_range(regressors))
+        trial = TrialContext(model, x, u, measured, reference, output_matrix, input_limits)
         damping, scale, delta, _ = trust_region_damping(trial, p, w_bar, s_bar)
     constrained = input_limits is not None and not within_limits(u + delta, input_limits)
     if constrained:

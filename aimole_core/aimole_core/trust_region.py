@@ -31,12 +31,7 @@ GPs have data, measured by the GPs' own variance relative to their prior (signal
     novelty(delta) = max_n max_m  var_f_m(x_pred(n), u(n) + delta(n)) / sigma_f_m^2  <=  1/2
 
 ``var_f / sigma_f^2`` is 0 on dense data and tends to 1 far from it; 1/2 is where a
-prediction is as much prior as data (about one length scale from the nearest samples).
-A GP that finds a dimension irrelevant (a long length scale) stays confident far along it,
-although the plant may not be (friction break-away, an end stop the data never touched), so
-the predicted regressors ``v = [x_pred(n); u(n) + delta(n)]`` must also stay within the
-training data's range widened by its own span, ``lo - (hi - lo) <= v <= hi + (hi - lo)`` per
-dimension: each trial can at most triple the explored span of any state or input. The
+prediction is as much prior as data (about one length scale from the nearest samples). The
 region grows by itself as each trial adds data along the path actually flown. If no damping
 is admissible, the most damped step is shortened by halving, ``2^-k delta(lambda_max)``,
 ``k = 1 ..`` :data:`MAX_HALVINGS`, and the longest admissible one is taken (the shortest if
@@ -45,6 +40,12 @@ least damped admissible decade ``lambda_i`` has an inadmissible neighbour, the d
 ``lambda_i 10^(-k/4)``, ``k = 1 ..`` :data:`REFINEMENTS`, are tried as well, so the step
 reaches the region's edge to within a quarter decade of ``lambda``. Each
 candidate is judged by the nonlinear GP roll-out itself, not by its linearisation.
+
+The model can also be confidently wrong (a friction break-away the data never crossed). So,
+as in classic trust-region methods, the last step is judged by the plant's actual response:
+if the model missed the measured output by more than the change it predicted, the next step
+may be at most half as long (``S``-norm) as the last one, otherwise at most twice as long
+(:func:`step_radius`).
 """
 
 from __future__ import annotations
@@ -84,9 +85,6 @@ class TrialContext:
     reference : ndarray, shape (N, O)
     output_matrix : ndarray, shape (O, M)
     input_limits : (low, high) or None
-    explored : (low, high) or None
-        Per-dimension range of the training regressors ``[x; u]``, shape ``(M + R,)`` each
-        (see :func:`explored_range`); None skips the range test.
     """
 
     model: SteppableModel
@@ -96,25 +94,6 @@ class TrialContext:
     reference: np.ndarray
     output_matrix: np.ndarray
     input_limits: Optional[Tuple[np.ndarray, np.ndarray]]
-    explored: Optional[Tuple[np.ndarray, np.ndarray]] = None
-
-
-def explored_range(regressors: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
-    """Admissible regressor range: the training data's range widened by its own span.
-
-    ``[lo - (hi - lo), hi + (hi - lo)]`` per dimension of ``v = [x; u]``: a trial may at most
-    triple the explored span of any state or input (see the module notes).
-
-    Parameters
-    ----------
-    regressors : ndarray, shape (P, M + R)
-
-    Returns
-    -------
-    low, high : ndarray, shape (M + R,)
-    """
-    lo, hi = regressors.min(0), regressors.max(0)
-    return lo - (hi - lo), hi + (hi - lo)
 
 
 def expected_costs(
@@ -140,8 +119,7 @@ def expected_costs(
     mean_part : ndarray, shape (K,)
         The squared-error part alone (without variance), for diagnostics.
     novelty : ndarray, shape (K,)
-        Largest ``var_f / sigma_f^2`` along the predicted trajectory (``inf`` if not finite or
-        if the predicted regressors leave ``trial.explored``).
+        Largest ``var_f / sigma_f^2`` along the predicted trajectory (``inf`` if not finite).
     """
     candidates = trial.u[None] + deltas
     if trial.input_limits is not None:
@@ -159,16 +137,58 @@ def expected_costs(
                               sampled=sampled)
         costs = mean_part + (var * w_bar).sum((1, 2))
         novelty = (sampled[1] / trial.model.prior_variances).max(axis=(1, 2))
-        if trial.explored is not None:
-            v = np.concatenate([safe_states[:, :-1], candidates], axis=2)
-            outside = np.any((v < trial.explored[0]) | (v > trial.explored[1]), axis=(1, 2))
-            novelty = np.where(outside, np.inf, novelty)
     bad = ~finite | ~np.isfinite(costs) | ~np.isfinite(novelty)
     return np.where(bad, np.inf, costs), np.where(bad, np.inf, mean_part), np.where(bad, np.inf, novelty)
 
 
+def step_radius(
+    previous_step: np.ndarray,
+    previous_prediction: np.ndarray,
+    previous_output: np.ndarray,
+    measured_output: np.ndarray,
+    s_bar: np.ndarray,
+) -> float:
+    """Largest admissible step ``||delta||_S`` from how well the model predicted the last step.
+
+    With ``dy_pred = y_pred - y_{j-1}`` the change the model predicted for the step that was
+    applied and ``y_j - y_pred`` its prediction error::
+
+        radius = ||delta_{j-1}||_S / 2   if ||y_j - y_pred|| > ||dy_pred||   (model wronger than
+                                                                            the change itself)
+        radius = 2 ||delta_{j-1}||_S     otherwise,      ||d||_S = ||d sqrt(s_bar)||
+
+    the classic halve-or-double trust-region update, judged on the plant's actual response.
+
+    Parameters
+    ----------
+    previous_step : ndarray, shape (N, R)
+        ``u_j - u_{j-1}``.
+    previous_prediction : ndarray, shape (N, O)
+        What the model predicted for ``y_j``.
+    previous_output, measured_output : ndarray, shape (N, O)
+        ``y_{j-1}`` and ``y_j``.
+    s_bar : ndarray, shape (R,)
+
+    Returns
+    -------
+    float
+    """
+    size = float(np.linalg.norm(previous_step * np.sqrt(s_bar)))
+    predicted_change = float(np.linalg.norm(previous_prediction - previous_output))
+    miss = float(np.linalg.norm(measured_output - previous_prediction))
+    return 0.5 * size if miss > predicted_change else 2.0 * size
+
+
+def within_radius(deltas: np.ndarray, s_bar: np.ndarray, radius: Optional[float]) -> np.ndarray:
+    """Which steps ``(K, N, R)`` satisfy ``||delta||_S <= radius`` (all if ``radius`` is None)."""
+    if radius is None:
+        return np.ones(deltas.shape[0], dtype=bool)
+    return np.linalg.norm((deltas * np.sqrt(s_bar)).reshape(deltas.shape[0], -1), axis=1) <= radius
+
+
 def trust_region_damping(
-    trial: TrialContext, p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray
+    trial: TrialContext, p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray,
+    radius: Optional[float] = None,
 ) -> Tuple[float, float, np.ndarray, np.ndarray]:
     """Admissible step with the smallest expected next-trial error (see the module notes).
 
@@ -179,6 +199,8 @@ def trust_region_damping(
         Lifted Jacobian at ``u``.
     w_bar, s_bar : ndarray
         Autonomous weights.
+    radius : float, optional
+        Largest admissible ``||delta||_S`` (:func:`step_radius`); None: no bound.
 
     Returns
     -------
@@ -202,7 +224,7 @@ def trust_region_damping(
     dampings = np.concatenate([DAMPINGS, np.full(MAX_HALVINGS, DAMPINGS[-1])])
     scales = np.concatenate([np.ones(DAMPINGS.size), halvings])
     costs, _, novelty = expected_costs(trial, w_bar, candidates)
-    admissible = novelty <= CONFIDENCE_SHARE
+    admissible = (novelty <= CONFIDENCE_SHARE) & within_radius(candidates, s_bar, radius)
     first = int(np.argmax(admissible[:DAMPINGS.size])) if np.any(admissible[:DAMPINGS.size]) else 0
     if first > 0:
         # the region's edge lies between two decades: refine at quarter decades towards it
@@ -215,7 +237,8 @@ def trust_region_damping(
         dampings = np.concatenate([dampings, finer])
         scales = np.concatenate([scales, np.ones(finer.size)])
         costs = np.concatenate([costs, extra_costs])
-        admissible = np.concatenate([admissible, extra_novelty <= CONFIDENCE_SHARE])
+        admissible = np.concatenate([admissible, (extra_novelty <= CONFIDENCE_SHARE)
+                                     & within_radius(extra, s_bar, radius)])
     if np.any(admissible):
         costs = np.where(admissible, costs, np.inf)
         best = int(np.argmin(costs))
