@@ -40,12 +40,6 @@ least damped admissible decade ``lambda_i`` has an inadmissible neighbour, the d
 ``lambda_i 10^(-k/4)``, ``k = 1 ..`` :data:`REFINEMENTS`, are tried as well, so the step
 reaches the region's edge to within a quarter decade of ``lambda``. Each
 candidate is judged by the nonlinear GP roll-out itself, not by its linearisation.
-
-The model can also be confidently wrong (a friction break-away the data never crossed). So,
-as in classic trust-region methods, the last step is judged by the plant's actual response:
-if the model missed the measured output by more than the change it predicted, the next step
-may be at most half as long (``S``-norm) as the last one, otherwise at most twice as long
-(:func:`step_radius`).
 """
 
 from __future__ import annotations
@@ -141,54 +135,8 @@ def expected_costs(
     return np.where(bad, np.inf, costs), np.where(bad, np.inf, mean_part), np.where(bad, np.inf, novelty)
 
 
-def step_radius(
-    previous_step: np.ndarray,
-    previous_prediction: np.ndarray,
-    previous_output: np.ndarray,
-    measured_output: np.ndarray,
-    s_bar: np.ndarray,
-) -> float:
-    """Largest admissible step ``||delta||_S`` from how well the model predicted the last step.
-
-    With ``dy_pred = y_pred - y_{j-1}`` the change the model predicted for the step that was
-    applied and ``y_j - y_pred`` its prediction error::
-
-        radius = ||delta_{j-1}||_S / 2   if ||y_j - y_pred|| > ||dy_pred||   (model wronger than
-                                                                            the change itself)
-        radius = 2 ||delta_{j-1}||_S     otherwise,      ||d||_S = ||d sqrt(s_bar)||
-
-    the classic halve-or-double trust-region update, judged on the plant's actual response.
-
-    Parameters
-    ----------
-    previous_step : ndarray, shape (N, R)
-        ``u_j - u_{j-1}``.
-    previous_prediction : ndarray, shape (N, O)
-        What the model predicted for ``y_j``.
-    previous_output, measured_output : ndarray, shape (N, O)
-        ``y_{j-1}`` and ``y_j``.
-    s_bar : ndarray, shape (R,)
-
-    Returns
-    -------
-    float
-    """
-    size = float(np.linalg.norm(previous_step * np.sqrt(s_bar)))
-    predicted_change = float(np.linalg.norm(previous_prediction - previous_output))
-    miss = float(np.linalg.norm(measured_output - previous_prediction))
-    return 0.5 * size if miss > predicted_change else 2.0 * size
-
-
-def within_radius(deltas: np.ndarray, s_bar: np.ndarray, radius: Optional[float]) -> np.ndarray:
-    """Which steps ``(K, N, R)`` satisfy ``||delta||_S <= radius`` (all if ``radius`` is None)."""
-    if radius is None:
-        return np.ones(deltas.shape[0], dtype=bool)
-    return np.linalg.norm((deltas * np.sqrt(s_bar)).reshape(deltas.shape[0], -1), axis=1) <= radius
-
-
 def trust_region_damping(
-    trial: TrialContext, p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray,
-    radius: Optional[float] = None,
+    trial: TrialContext, p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray
 ) -> Tuple[float, float, np.ndarray, np.ndarray]:
     """Admissible step with the smallest expected next-trial error (see the module notes).
 
@@ -199,8 +147,6 @@ def trust_region_damping(
         Lifted Jacobian at ``u``.
     w_bar, s_bar : ndarray
         Autonomous weights.
-    radius : float, optional
-        Largest admissible ``||delta||_S`` (:func:`step_radius`); None: no bound.
 
     Returns
     -------
@@ -224,7 +170,7 @@ def trust_region_damping(
     dampings = np.concatenate([DAMPINGS, np.full(MAX_HALVINGS, DAMPINGS[-1])])
     scales = np.concatenate([np.ones(DAMPINGS.size), halvings])
     costs, _, novelty = expected_costs(trial, w_bar, candidates)
-    admissible = (novelty <= CONFIDENCE_SHARE) & within_radius(candidates, s_bar, radius)
+    admissible = novelty <= CONFIDENCE_SHARE
     first = int(np.argmax(admissible[:DAMPINGS.size])) if np.any(admissible[:DAMPINGS.size]) else 0
     if first > 0:
         # the region's edge lies between two decades: refine at quarter decades towards it
@@ -237,8 +183,7 @@ def trust_region_damping(
         dampings = np.concatenate([dampings, finer])
         scales = np.concatenate([scales, np.ones(finer.size)])
         costs = np.concatenate([costs, extra_costs])
-        admissible = np.concatenate([admissible, (extra_novelty <= CONFIDENCE_SHARE)
-                                     & within_radius(extra, s_bar, radius)])
+        admissible = np.concatenate([admissible, extra_novelty <= CONFIDENCE_SHARE])
     if np.any(admissible):
         costs = np.where(admissible, costs, np.inf)
         best = int(np.argmin(costs))
