@@ -28,6 +28,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
+import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -43,6 +44,9 @@ from aimole_core.gaussian_process import GaussianProcess, evenly_spaced_indices 
 from aimole_core.learner import HISTORY_LENGTH, MAX_CENTRES, MAX_HYPER_POINTS, learning_update  # noqa: E402
 from aimole_core.norm_optimal import autonomous_weights, norm_optimal_step  # noqa: E402
 from aimole_core.rollout import rollout_with_jacobian  # noqa: E402
+
+# scikit-learn is only timed here; its hyperparameters at its bounds do not change the timing.
+warnings.filterwarnings("ignore", module="sklearn")
 
 SAMPLE_TIME = 0.01
 NOISE = 1e-4
