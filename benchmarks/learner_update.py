@@ -116,14 +116,7 @@ def exact_twin(model: GPDynamicsModel, trials) -> GPDynamicsModel:
     for m, gp in enumerate(model.gps):
         exact = GaussianProcess(gp.hyperparameters, predictor="exact")
         gps.append(exact.fit(regressors, targets[:, m]))
-    twin.gps = gps
-    twin.x_mean, twin.x_std, twin.centres = gps[0].x_mean, gps[0].x_std, gps[0].centres
-    twin.weights = np.stack([gp.weights for gp in gps], axis=1)
-    twin.inv_sq_lengths = np.stack([gp.inv_sq_lengths for gp in gps])
-    twin.signal_variances = np.array([gp.hyperparameters.signal_variance for gp in gps])
-    twin.y_mean = np.array([gp.y_mean for gp in gps])
-    twin.y_std = np.array([gp.y_std for gp in gps])
-    return twin
+    return twin.use_gps(gps)
 
 
 def relative(a, b):

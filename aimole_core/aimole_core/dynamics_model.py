@@ -105,9 +105,16 @@ class GPDynamicsModel:
                                  restarts=self.restarts, seed=self.seed + m)
             warm = None if warm_starts is None else warm_starts[m]
             gps.append(gp.fit(regressors, targets[:, m], warm_start=warm))
+        return self.use_gps(gps)
+
+    def use_gps(self, gps: List[GaussianProcess]) -> "GPDynamicsModel":
+        """Predict with these fitted GPs, one per state, all trained on the same regressors.
+
+        Identical inputs give identical normalisation and centres, so the per-state weights and
+        length scales are stacked once here for vectorised steps.
+        """
         self.gps = gps
         first = gps[0]
-        # identical inputs give identical normalisation and centres: stack for vectorised steps
         self.x_mean, self.x_std, self.centres = first.x_mean, first.x_std, first.centres
         self.weights = np.stack([gp.weights for gp in gps], axis=1)
         self.inv_sq_lengths = np.stack([gp.inv_sq_lengths for gp in gps])
