@@ -56,10 +56,11 @@ from sim_scara.measurement import DEFAULT_ANGLE_NOISE  # noqa: E402
 
 SAMPLE_TIME = 0.01
 TRIALS = 15
-METHODS = ("aimole", "paper", "true_model", "pd_ilc", "pd_feedback")
+METHODS = ("aimole", "paper", "predictive", "true_model", "pd_ilc", "pd_feedback")
 LABELS = {
     "aimole": "AI-MOLE (default mode)",
     "paper": "AI-MOLE (paper mode)",
+    "predictive": "AI-MOLE (predictive mode)",
     "true_model": "NO-ILC, true linearisation",
     "pd_ilc": "PD-type ILC, tuned gains",
     "pd_feedback": "PD feedback, tuned gains",
@@ -160,6 +161,8 @@ def predicted_output(model, x: np.ndarray, u: np.ndarray, u_next: np.ndarray, re
     paper mode, the measured output plus the change of the open-loop GP roll-out.
     """
     output_matrix = OUTPUT_MATRIX
+    if getattr(report, "predicted_next_output", None) is not None:
+        return report.predicted_next_output  # the predictive mode's own prediction
     if mode != "paper" and anchored_rollout is not None:
         states, _, _ = anchored_rollout(model, x, u, (u_next - u)[None])
         return states[0, 1:] @ output_matrix.T
@@ -198,6 +201,9 @@ def run_aimole(variant: Variant, reference_name: str, seed: int, mode: str | Non
                                         / error_norm),
                 gp_noise_variance=learner.model.noise_variances.tolist(),
                 at_bounds=hyperparameters_at_bounds(learner.model))
+            if getattr(report, "trust_radius", None) is not None:
+                record.update(trust_radius=report.trust_radius, anchor=report.anchor,
+                              ratio=report.ratio)
         diagnostics.append(record)
     eps = np.asarray(learner.normalized_errors)
     figures = summarise(eps, outputs[-1], reference, variant.params)
@@ -267,8 +273,8 @@ def tune_job(method: str, variant: Variant, reference_name: str):
 def run_job(method: str, variant: Variant, reference_name: str, seed: int, tuned) -> dict:
     """One (method, variant, reference, seed) run, timed."""
     start = time.perf_counter()
-    if method in ("aimole", "paper"):
-        figures = run_aimole(variant, reference_name, seed, None if method == "aimole" else "paper")
+    if method in ("aimole", "paper", "predictive"):
+        figures = run_aimole(variant, reference_name, seed, None if method == "aimole" else method)
     elif method == "true_model":
         figures = run_true_model(variant, reference_name, seed)
     elif method == "pd_ilc":

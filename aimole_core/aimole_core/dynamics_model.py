@@ -9,6 +9,16 @@ put" rather than "the state goes to zero"), so ``f(v) = x + g(v)`` and
 All GPs share the training inputs, hence the input normalisation and the centres (training
 points or inducing inputs), which lets one vectorised call evaluate every GP's mean and
 Jacobian at a batch of points.
+
+With ``linear_mean=True`` (the predictive mode) each GP models only the residual of a linear
+map fitted by least squares, ``g(v) = Theta^T [v; 1] + GP(v)``: a GP with an explicit linear
+basis (Rasmussen & Williams, section 2.7, in its vague-prior limit). Far from the data an SE
+GP falls back to "nothing happens" (zero increment), so a larger torque than any tried is
+predicted to do nothing; the linear part extrapolates instead, as the control-affine
+mechanics of a robot do. Its state part is projected onto stable dynamics (eigenvalues of
+``I + dg/dx`` scaled into the unit disc): iterative learning presumes a plant that returns to
+the same start each trial, and an unstable fit (e.g. steep friction near zero velocity read as
+a large negative gain) would make an ``N``-step roll-out explode.
 """
 
 from __future__ import annotations
@@ -35,6 +45,8 @@ class GPDynamicsModel:
         Passed to every :class:`GaussianProcess`.
     seed : int
         Base seed; state ``m`` uses ``seed + m``.
+    linear_mean : bool
+        Fit a stable linear map first and let the GPs learn its residual (module notes).
     """
 
     def __init__(
@@ -47,6 +59,7 @@ class GPDynamicsModel:
         max_centres: int = 400,
         restarts: int = 1,
         seed: int = 0,
+        linear_mean: bool = False,
     ) -> None:
         self.num_states = int(num_states)
         self.num_inputs = int(num_inputs)
@@ -55,7 +68,11 @@ class GPDynamicsModel:
         self.max_centres = max_centres
         self.restarts = restarts
         self.seed = int(seed)
+        self.linear_mean = bool(linear_mean)
         self.gps: List[GaussianProcess] = []
+        # linear part: d (target) / d (regressor) and offset; zero without linear_mean
+        self.linear_gain = np.zeros((self.num_states + self.num_inputs, self.num_states))
+        self.linear_offset = np.zeros(self.num_states)
 
     @staticmethod
     def training_data(
@@ -99,6 +116,10 @@ class GPDynamicsModel:
             ``self``.
         """
         regressors, targets = self.training_data(trials, self.increments)
+        if self.linear_mean:
+            self.linear_gain, self.linear_offset = stable_linear_fit(
+                regressors, targets, self.num_states, self.increments)
+            targets = targets - self.linear_part(regressors)
         gps = []
         for m in range(self.num_states):
             gp = GaussianProcess(max_hyper_points=self.max_hyper_points, max_centres=self.max_centres,
@@ -106,6 +127,10 @@ class GPDynamicsModel:
             warm = None if warm_starts is None else warm_starts[m]
             gps.append(gp.fit(regressors, targets[:, m], warm_start=warm))
         return self.use_gps(gps)
+
+    def linear_part(self, regressors: np.ndarray) -> np.ndarray:
+        """The linear map's prediction of the targets at ``[x; u]`` rows, shape ``(K, M)``."""
+        return regressors @ self.linear_gain + self.linear_offset
 
     def use_gps(self, gps: List[GaussianProcess]) -> "GPDynamicsModel":
         """Predict with these fitted GPs, one per state, all trained on the same regressors.
@@ -167,8 +192,8 @@ class GPDynamicsModel:
         v = (np.hstack([x, u]) - self.x_mean) / self.x_std
         mean_n, grad_n = se_mean_and_gradient(v, self.centres, self.weights, self.inv_sq_lengths,
                                               self.signal_variances)
-        out = self.y_mean + self.y_std * mean_n
-        jac = grad_n * (self.y_std[None, :, None] / self.x_std[None, None, :])
+        out = self.y_mean + self.y_std * mean_n + self.linear_part(np.hstack([x, u]))
+        jac = grad_n * (self.y_std[None, :, None] / self.x_std[None, None, :]) + self.linear_gain.T[None]
         a = jac[:, :, : self.num_states]
         b = jac[:, :, self.num_states:]
         if self.increments:
@@ -191,3 +216,46 @@ class GPDynamicsModel:
         self._require_fit()
         v = (np.hstack([x, u]) - self.x_mean) / self.x_std
         return np.stack([gp.latent_variance_normalised(v) * gp.y_std**2 for gp in self.gps], axis=1)
+
+
+def stable_linear_fit(
+    regressors: np.ndarray, targets: np.ndarray, num_states: int, increments: bool
+) -> Tuple[np.ndarray, np.ndarray]:
+    """Least-squares linear map of the targets, its state part projected onto stable dynamics.
+
+    Parameters
+    ----------
+    regressors : ndarray, shape (K, M + R)
+        ``[x(n); u(n)]`` rows.
+    targets : ndarray, shape (K, M)
+        Increments (``increments=True``) or next states.
+    num_states : int
+        ``M``.
+    increments : bool
+        Whether the map's state Jacobian is ``I + gain`` (increments) or ``gain``.
+
+    Returns
+    -------
+    gain : ndarray, shape (M + R, M)
+        ``d target / d regressor``; the one-step state Jacobian it implies has every eigenvalue
+        of modulus at most 1 (eigenvalues outside the unit disc are scaled onto it, their
+        eigenvectors kept).
+    offset : ndarray, shape (M,)
+    """
+    mean, std = regressors.mean(axis=0), regressors.std(axis=0)
+    std = np.where(std > 0.0, std, 1.0)  # a constant regressor (e.g. an unused input) has no gain
+    design = np.hstack([(regressors - mean) / std, np.ones((regressors.shape[0], 1))])
+    # a ridge of 1e-6 per sample (normalised units): directions the data hardly excite get
+    # hardly any gain instead of a noise-fitted one
+    ridge = 1e-6 * regressors.shape[0] * np.eye(design.shape[1])
+    coefficients = np.linalg.solve(design.T @ design + ridge, design.T @ (targets - targets.mean(axis=0)))
+    gain = coefficients[:-1] / std[:, None]
+    jacobian = gain[:num_states].T + (np.eye(num_states) if increments else 0.0)
+    eigenvalues, vectors = np.linalg.eig(jacobian)
+    modulus = np.abs(eigenvalues)
+    if np.any(modulus > 1.0):
+        inverse = np.linalg.pinv(vectors)
+        jacobian = np.real(vectors @ np.diag(np.where(modulus > 1.0, eigenvalues / modulus, eigenvalues)) @ inverse)
+        gain[:num_states] = (jacobian - (np.eye(num_states) if increments else 0.0)).T
+    offset = targets.mean(axis=0) - mean @ gain
+    return gain, offset

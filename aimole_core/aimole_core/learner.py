@@ -11,10 +11,15 @@ input is the next probe; afterwards every trial:
    ``u_{j+1} = u_j + (P^T W P + lambda S)^-1 P^T W e_j`` within the input limits, where
 
    * mode ``"paper"``: ``lambda = 1``, the literal method;
-   * mode ``"trust_region"`` (default, see :mod:`.trust_region`): ``lambda`` (and, if needed, a
+   * mode ``"trust_region"`` (see :mod:`.trust_region`): ``lambda`` (and, if needed, a
      shortening ``2^-k`` of the step) minimises the GP's expected next-trial error among the
      steps whose predicted trajectory stays where the GPs have data (latent variance at most
      half the prior variance).
+
+Mode ``"predictive"`` (experimental, see :mod:`.predictive_step`) replaces steps 2-3: the GPs get a
+stable linear mean, and the next input minimises the model's predicted error by iterated
+norm-optimal steps on the model, from the best trial so far, within a trust region that the
+measured-to-predicted improvement of each trial adapts.
 
 The learner always learns from what was applied (``u_applied``), which may differ from its
 proposal. Everything is deterministic given ``seed`` and the observations.
@@ -23,7 +28,7 @@ proposal. Everything is deterministic given ``seed`` and the observations.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Dict, List, Optional, Tuple
 
 import numpy as np
@@ -32,6 +37,7 @@ from .dynamics_model import GPDynamicsModel
 from .excitation import ExcitationSearch
 from .norm_optimal import (autonomous_weights, bounded_norm_optimal_delta, norm_optimal_deltas,
                            within_limits)
+from .predictive_step import TrustState, after_trial, initial_state, predictive_delta, step_norm
 from .rollout import measured_linearisation, rollout_with_jacobian
 from .trust_region import TrialContext, trust_region_damping
 from .validation import (as_finite_array, check_shape, validate_input_limits, validate_mode,
@@ -40,7 +46,7 @@ from .validation import (as_finite_array, check_shape, validate_input_limits, va
 #: Trials the dynamics GPs are trained on.
 HISTORY_LENGTH = 3
 #: Learning modes; the first is the default (measured better, see benchmarks/mode_comparison.py).
-MODES = ("trust_region", "paper")
+MODES = ("trust_region", "paper", "predictive")
 #: At most this many training points for the hyperparameters, and centres of the predictor.
 MAX_HYPER_POINTS = 200
 MAX_CENTRES = 300
@@ -63,6 +69,14 @@ class UpdateReport:
     step_scale : float
         Shortening of the damped step (1, or ``2^-k`` when the trust-region mode found no
         damping whose predicted trajectory stays where the GPs have data).
+    trust_radius : float or None
+        Predictive mode: the radius the step was limited to (unit: the last probe's RMS).
+    ratio : float or None
+        Predictive mode: measured over predicted improvement of the trial just observed.
+    anchor : int or None
+        Predictive mode: 0-based index of the trial the step starts from (the best so far).
+    predicted_next_output : ndarray or None
+        Predictive mode: the model's prediction of the next trial's output.
     """
 
     damping: float
@@ -70,6 +84,10 @@ class UpdateReport:
     seconds: Dict[str, float]
     predicted_output: np.ndarray
     step_scale: float = 1.0
+    trust_radius: Optional[float] = None
+    ratio: Optional[float] = None
+    anchor: Optional[int] = None
+    predicted_next_output: Optional[np.ndarray] = None
 
 
 @dataclass
@@ -173,6 +191,79 @@ def learning_update(
     return u_next, model, UpdateReport(damping, bool(constrained), seconds, y_hat, scale)
 
 
+def _autonomous_weights_or_ones(p: np.ndarray, num_outputs: int, num_inputs: int):
+    """The paper's weights, or ones where a degenerate ``P`` gives no finite scale."""
+    with np.errstate(all="ignore"):
+        w_bar, s_bar = autonomous_weights(p, num_outputs, num_inputs)
+    if not (np.all(np.isfinite(w_bar)) and np.all(np.isfinite(s_bar)) and np.all(s_bar > 0.0)
+            and np.all(w_bar > 0.0)):
+        return np.ones(num_outputs), np.ones(num_inputs)
+    return w_bar, s_bar
+
+
+def predictive_update(
+    trials: List[Tuple[np.ndarray, np.ndarray]],
+    state: TrustState,
+    reference: np.ndarray,
+    output_matrix: np.ndarray,
+    input_limits: Optional[Tuple[np.ndarray, np.ndarray]],
+    seed: int,
+    warm_starts: Optional[List[np.ndarray]] = None,
+    anchor_in_trials: bool = True,
+) -> Tuple[np.ndarray, GPDynamicsModel, UpdateReport, TrustState]:
+    """One predictive-mode update (see :mod:`.predictive_step`).
+
+    Parameters
+    ----------
+    trials : list of (u, x)
+        The last trials, oldest first.
+    state : TrustState
+        After :func:`.predictive_step.after_trial` for the last trial.
+    reference, output_matrix, input_limits, seed, warm_starts
+        As for :func:`learning_update`.
+    anchor_in_trials : bool
+        Whether the anchor is among ``trials``; if not it replaces the oldest in the model's
+        training data (the step starts from it, so the model must know it).
+
+    Returns
+    -------
+    u_next, model, report, state
+    """
+    num_outputs, num_states = output_matrix.shape
+    num_inputs = trials[-1][0].shape[1]
+    training = trials[-HISTORY_LENGTH:]
+    if not anchor_in_trials:
+        training = training[-(HISTORY_LENGTH - 1):] + [(state.anchor_input, state.anchor_states)]
+    seconds: Dict[str, float] = {}
+    start = time.perf_counter()
+    model = GPDynamicsModel(num_states, num_inputs, max_hyper_points=MAX_HYPER_POINTS,
+                            max_centres=MAX_CENTRES, seed=seed, linear_mean=True)
+    model.fit(training, warm_starts)
+    seconds["fit"] = time.perf_counter() - start
+    start = time.perf_counter()
+    p = measured_linearisation(model, state.anchor_states, state.anchor_input, output_matrix)
+    seconds["rollout"] = time.perf_counter() - start
+    start = time.perf_counter()
+    w_bar, s_bar = _autonomous_weights_or_ones(np.where(np.isfinite(p), p, 0.0), num_outputs,
+                                               num_inputs)
+    seconds["weights"] = time.perf_counter() - start
+    start = time.perf_counter()
+    delta, predicted_cost, damping, predicted_next = predictive_delta(model, state, reference, output_matrix,
+                                                      w_bar, s_bar, input_limits)
+    u_next = state.anchor_input + delta
+    if input_limits is not None:  # the solver's iterates are projected; guard rounding
+        u_next = np.clip(u_next, input_limits[0], input_limits[1])
+    seconds["step"] = time.perf_counter() - start
+    new_state = replace(state, output_weights=w_bar, predicted_cost=predicted_cost,
+                        step_length=step_norm(delta, state.input_scale))
+    constrained = input_limits is not None and bool(
+        np.any(u_next <= input_limits[0]) or np.any(u_next >= input_limits[1]))
+    report = UpdateReport(damping, constrained, seconds, state.anchor_states[1:] @ output_matrix.T,
+                          1.0, trust_radius=state.radius, anchor=state.anchor,
+                          predicted_next_output=predicted_next)
+    return u_next, model, report, new_state
+
+
 class AIMOLE:
     """Autonomous iterative motion learner (model-free for the user, no tuning parameters).
 
@@ -186,9 +277,10 @@ class AIMOLE:
         Seconds per sample (used for the excitation's frequency content).
     input_limits : (low, high), optional
         Arrays of shape ``(R,)``; every proposed input respects them. They also fix ``R``.
-    mode : {None, "trust_region", "paper"}
-        ``None`` selects the default (``"trust_region"``, measured better); ``"paper"`` is the
-        literal method with ``lambda = 1``.
+    mode : {None, "trust_region", "paper", "predictive"}
+        ``None`` selects the default (``"trust_region"``: it never stalled or overshot in the
+        benchmark); ``"paper"`` is the literal method with ``lambda = 1``; ``"predictive"``
+        learns much faster when it works but is not yet robust (docs/BENCHMARKS.md).
     seed : int
         Seeds the probe noise and the GP hyperparameter restarts.
     num_inputs : int, optional
@@ -243,6 +335,7 @@ class AIMOLE:
         self._trials: List[Tuple[np.ndarray, np.ndarray]] = []
         self._first_error_norm: Optional[float] = None
         self._warm_starts: Optional[List[np.ndarray]] = None
+        self._trust: Optional[TrustState] = None
         self._next_input = self._excitation.next_probe()
         self.phase = "probing"
         self.normalized_errors: List[float] = []
@@ -303,23 +396,35 @@ class AIMOLE:
         trials = (self._trials + [(u, x)])[-HISTORY_LENGTH:]
 
         # compute everything first, then commit: a failure leaves the learner as it was
-        excitation, phase = self._excitation, self.phase
+        excitation, phase, trust = self._excitation, self.phase, self._trust
         report, model, warm, seconds = self.last_report, self.model, self._warm_starts, 0.0
+        index = self.num_trials
         if phase == "probing":
             excitation = excitation.proposal_after(outputs, x[0] @ self.output_matrix.T)
             if not excitation.finished:
                 next_input = excitation.next_probe()
             else:
                 phase = "learning"
+                if self.mode == "predictive":
+                    trust = initial_state(index, u, x)
+        elif self.mode == "predictive":
+            trust, ratio = after_trial(trust, index, u, x, self.reference, self.output_matrix)
         if phase == "learning":
             start = time.perf_counter()
-            next_input, model, report = learning_update(
-                trials, self.reference, self.output_matrix, self.input_limits, self.mode,
-                self.seed, warm)
+            if self.mode == "predictive":
+                next_input, model, report, trust = predictive_update(
+                    trials, trust, self.reference, self.output_matrix, self.input_limits,
+                    self.seed, warm, anchor_in_trials=trust.anchor > index - HISTORY_LENGTH)
+                if self.phase == "learning":
+                    report = replace(report, ratio=ratio)
+            else:
+                next_input, model, report = learning_update(
+                    trials, self.reference, self.output_matrix, self.input_limits, self.mode,
+                    self.seed, warm)
             warm = model.log_hyperparameters
             seconds = time.perf_counter() - start
 
-        self._excitation, self.phase = excitation, phase
+        self._excitation, self.phase, self._trust = excitation, phase, trust
         self._trials = trials
         self._first_error_norm = first
         self.normalized_errors.append(eps)

@@ -1,0 +1,221 @@
+"""Predictive mode: the next input minimises the GP model's predicted error, in a trust region
+that the measured trials adapt.
+
+Why. A single norm-optimal step from one linearisation (paper and trust-region modes) is only
+as good as the linearisation, and on a robot with Coulomb friction the plant linearised along
+a trial that barely moves looks like a heavy damper: even the *true* Jacobian predicts a 10-20 %
+error reduction per step on the simulated SCARA where the exact inverse-dynamics input is a
+few newton-metres away (docs/BENCHMARKS.md). This mode therefore solves the nonlinear problem
+the GP model poses, not its linearisation::
+
+    min_delta  || W^1/2 (r - y_pred(delta)) ||^2   s.t.  ||delta||_q <= radius,  limits
+
+``y_pred`` is the anchored GP roll-out (:func:`.rollout.anchored_rollout`: the measured trial
+plus the model's predicted *change*, exact at ``delta = 0``), the model a GP with a stable
+linear mean (:class:`.GPDynamicsModel` with ``linear_mean=True``) so that it extrapolates, and
+the solver a projected Levenberg-Marquardt iteration whose every sub-step is the norm-optimal
+step (:func:`.norm_optimal.norm_optimal_deltas`) of the model linearised at the current
+iterate, with the paper's autonomous weights ``W, S``.
+
+Trust region over trials. ``||delta||_q`` measures the step in units of the last probe's RMS
+amplitude per input, so the first radius (the probe's own size) means "at most double what
+was tried". After each trial the ratio of measured to predicted reduction,
+``rho = (J_anchor - J_new) / (J_anchor - J_pred)``, updates the radius with the textbook rule
+(Nocedal & Wright, Algorithm 4.1: ``/4`` below ``1/4``, ``x2`` above ``3/4`` when the step used
+the radius); a trial that made the error worse is not built upon: the next step starts again
+from the best trial so far (the *anchor*), with the new trial's data in the model. None of these
+constants depends on the plant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Optional, Tuple
+
+import numpy as np
+
+from .norm_optimal import norm_optimal_deltas
+from .rollout import SteppableModel, anchored_rollout, lifted_jacobian
+
+#: Levenberg-Marquardt iterations on the model per trial.
+SOLVER_ITERATIONS = 12
+#: First damping of the inner iteration, and its range (x10 on failure, /10 on success).
+FIRST_DAMPING = 1e-3
+DAMPING_RANGE = (1e-9, 1e9)
+#: Trust-region ratio thresholds and factors (Nocedal & Wright, Algorithm 4.1).
+SHRINK_BELOW, GROW_ABOVE = 0.25, 0.75
+SHRINK_FACTOR, GROW_FACTOR = 0.25, 2.0
+#: A step counts as "at the radius" above this share of it.
+AT_RADIUS = 0.9
+
+
+@dataclass(frozen=True)
+class TrustState:
+    """What the predictive mode carries from one trial to the next.
+
+    Attributes
+    ----------
+    anchor : int
+        Index (0-based, over all observed trials) of the best trial so far.
+    anchor_input : ndarray, shape (N, R)
+    anchor_states : ndarray, shape (N+1, M)
+    input_scale : ndarray, shape (R,)
+        RMS per input of the last probe: the unit of :func:`step_norm`.
+    radius : float
+        Current trust radius in that unit.
+    output_weights : ndarray, shape (O,) or None
+        ``w_bar`` of the last step (its costs are compared in it).
+    predicted_cost : float or None
+        Model's cost of the last proposed step.
+    step_length : float
+        ``||delta||_q`` of the last proposed step.
+    """
+
+    anchor: int
+    anchor_input: np.ndarray
+    anchor_states: np.ndarray
+    input_scale: np.ndarray
+    radius: float
+    output_weights: Optional[np.ndarray] = None
+    predicted_cost: Optional[float] = None
+    step_length: float = 0.0
+
+
+def step_norm(delta: np.ndarray, input_scale: np.ndarray) -> float:
+    """``||delta||_q = sqrt(sum_n sum_r (delta_nr / q_r)^2)``."""
+    return float(np.sqrt(np.sum((delta / input_scale) ** 2)))
+
+
+def weighted_cost(reference: np.ndarray, output: np.ndarray, w_bar: np.ndarray) -> float:
+    """``sum_n sum_o w_bar_o (r - y)_no^2``."""
+    return float(np.sum((reference - output) ** 2 * w_bar))
+
+
+def initial_state(trial_index: int, u: np.ndarray, x: np.ndarray) -> TrustState:
+    """Trust state after the last probe (trial ``trial_index``, input ``u``, states ``x``).
+
+    Raises
+    ------
+    ValueError
+        If an input of the probe is identically zero (no unit to measure steps in).
+    """
+    scale = np.sqrt(np.mean(u**2, axis=0))
+    if not np.all(scale > 0.0):
+        raise ValueError("every input must be excited by the last probe")
+    return TrustState(trial_index, u.copy(), x.copy(), scale, step_norm(u, scale))
+
+
+def after_trial(
+    state: TrustState, trial_index: int, u: np.ndarray, x: np.ndarray,
+    reference: np.ndarray, output_matrix: np.ndarray,
+) -> Tuple[TrustState, float]:
+    """Judge the trial that applied the last proposal: new radius, and the anchor moves to it
+    if it is better than the anchor.
+
+    Returns
+    -------
+    state : TrustState
+    rho : float
+        Measured over predicted reduction (``nan`` if no prediction was made).
+    """
+    if state.predicted_cost is None or state.output_weights is None:
+        return state, float("nan")
+    w_bar = state.output_weights
+    anchor_cost = weighted_cost(reference, state.anchor_states[1:] @ output_matrix.T, w_bar)
+    new_cost = weighted_cost(reference, x[1:] @ output_matrix.T, w_bar)
+    predicted_reduction = anchor_cost - state.predicted_cost
+    rho = (anchor_cost - new_cost) / predicted_reduction if predicted_reduction > 0.0 else float("-inf")
+    radius = state.radius
+    if rho < SHRINK_BELOW:
+        radius = SHRINK_FACTOR * radius
+    elif rho > GROW_ABOVE and state.step_length >= AT_RADIUS * radius:
+        radius = GROW_FACTOR * radius
+    state = replace(state, radius=radius, predicted_cost=None)
+    if new_cost < anchor_cost:
+        state = replace(state, anchor=trial_index, anchor_input=u.copy(), anchor_states=x.copy())
+    return state, float(rho)
+
+
+def predictive_delta(
+    model: SteppableModel,
+    state: TrustState,
+    reference: np.ndarray,
+    output_matrix: np.ndarray,
+    w_bar: np.ndarray,
+    s_bar: np.ndarray,
+    input_limits: Optional[Tuple[np.ndarray, np.ndarray]],
+) -> Tuple[np.ndarray, float, float, np.ndarray]:
+    """Step from the anchor that minimises the model's predicted cost within the radius.
+
+    Parameters
+    ----------
+    model : SteppableModel
+    state : TrustState
+    reference : ndarray, shape (N, O)
+    output_matrix : ndarray, shape (O, M)
+    w_bar, s_bar : ndarray
+        Autonomous weights (the solver's metric; the radius is in :func:`step_norm`).
+    input_limits : (low, high) or None
+        Every iterate is projected into them, and the model judges the projected input.
+
+    Returns
+    -------
+    delta : ndarray, shape (N, R)
+        ``u_next - u_anchor`` (within the limits and the radius).
+    predicted_cost : float
+        Model's weighted cost at ``u_anchor + delta``.
+    damping : float
+        Final inner damping (large when the model found little to improve).
+    predicted_output : ndarray, shape (N, O)
+        The model's prediction of the next trial's output.
+    """
+    u, x = state.anchor_input, state.anchor_states
+
+    def predict(delta: np.ndarray):
+        with np.errstate(all="ignore"):  # a diverging candidate shows up as inf/nan
+            states, a, b = anchored_rollout(model, x, u, delta[None])
+        return states[0, 1:] @ output_matrix.T, a[0], b[0]
+
+    def admissible(delta: np.ndarray) -> np.ndarray:
+        length = step_norm(delta, state.input_scale)
+        if length > state.radius:
+            delta = delta * (state.radius / length)
+        if input_limits is not None:
+            delta = np.clip(u + delta, input_limits[0], input_limits[1]) - u
+        return delta
+
+    delta = np.zeros_like(u)
+    output, a, b = predict(delta)
+    cost = weighted_cost(reference, output, w_bar)
+    damping = FIRST_DAMPING
+    accepted = False
+    for _ in range(SOLVER_ITERATIONS):
+        p = lifted_jacobian(a, b, output_matrix)
+        p = np.where(np.isfinite(p), p, 0.0)  # keep what is finite; the roll-out judges the rest
+        with np.errstate(all="ignore"):
+            step = norm_optimal_deltas(p, reference - output, w_bar, s_bar, [damping])[0]
+        if not np.all(np.isfinite(step)):
+            damping = min(damping * 10.0, DAMPING_RANGE[1])
+            continue
+        candidate = admissible(delta + step)
+        candidate_output, candidate_a, candidate_b = predict(candidate)
+        candidate_cost = weighted_cost(reference, candidate_output, w_bar)
+        if np.isfinite(candidate_cost) and candidate_cost < cost:
+            delta, output, a, b, cost = candidate, candidate_output, candidate_a, candidate_b, candidate_cost
+            damping = max(damping / 10.0, DAMPING_RANGE[0])
+            accepted = True
+        else:
+            damping = min(damping * 10.0, DAMPING_RANGE[1])
+    if not accepted:
+        # the model sees no better input (a degenerate fit); repeating the anchor would teach
+        # it nothing, so take the first norm-optimal step, shortened to a quarter radius
+        p = lifted_jacobian(*predict(delta)[1:], output_matrix)
+        p = np.where(np.isfinite(p), p, 0.0)
+        with np.errstate(all="ignore"):
+            step = norm_optimal_deltas(p, reference - output, w_bar, s_bar, [FIRST_DAMPING])[0]
+        if np.all(np.isfinite(step)) and np.any(step):
+            length = step_norm(step, state.input_scale)
+            delta = admissible(step * min(1.0, SHRINK_FACTOR * state.radius / length))
+            output = output + (p @ delta.reshape(-1)).reshape(output.shape)
+            cost = weighted_cost(reference, output, w_bar)
+    return delta, cost, damping, output

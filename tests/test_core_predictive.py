@@ -1,0 +1,156 @@
+"""Predictive mode: the GP with a stable linear mean, the trial-level trust region, learning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from aimole_core import AIMOLE, learn
+from aimole_core.dynamics_model import GPDynamicsModel, stable_linear_fit
+from aimole_core.predictive_step import (GROW_FACTOR, SHRINK_FACTOR, after_trial, initial_state,
+                                         step_norm)
+from core_plants import LinearPlant, NonlinearPlant3, one_blas_thread  # noqa: F401 (autouse fixture)
+from test_core_learning import smooth_reference
+
+
+def random_trials(plant, count, num_samples, amplitude, seed):
+    rng = np.random.default_rng(seed)
+    trials = []
+    for _ in range(count):
+        u = amplitude * rng.standard_normal((num_samples, plant.b.shape[1]))
+        trials.append((u, plant.run_trial(u)))
+    return trials
+
+
+def test_stable_linear_fit_recovers_a_stable_linear_plant_exactly():
+    plant = LinearPlant()
+    regressors, targets = GPDynamicsModel.training_data(random_trials(plant, 2, 80, 1.0, 0), True)
+    gain, offset = stable_linear_fit(regressors, targets, 4, increments=True)
+    np.testing.assert_allclose(np.eye(4) + gain[:4].T, plant.a, atol=1e-5)
+    np.testing.assert_allclose(gain[4:].T, plant.b, atol=1e-5)
+    np.testing.assert_allclose(offset, 0.0, atol=1e-6)
+
+
+def test_stable_linear_fit_projects_unstable_modes_onto_the_unit_circle():
+    # x(n+1) = A x(n) + b u with one mode at -1.6 (as steep friction read as a gain) and one
+    # stable mode at 0.5: the fit keeps the stable mode, moves the other to modulus 1
+    vectors = np.array([[1.0, 0.4], [0.3, 1.0]])
+    a = vectors @ np.diag([-1.6, 0.5]) @ np.linalg.inv(vectors)
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal((200, 2))
+    u = rng.standard_normal((200, 1))
+    targets = x @ a.T + u @ np.array([[1.0, 0.5]])
+    gain, _ = stable_linear_fit(np.hstack([x, u]), targets, 2, increments=False)
+    eigenvalues = np.sort(np.linalg.eigvals(gain[:2].T).real)
+    np.testing.assert_allclose(eigenvalues, [-1.0, 0.5], atol=1e-6)
+    np.testing.assert_allclose(gain[2:], [[1.0, 0.5]], atol=1e-5)  # input part kept (ridge 1e-6)
+
+
+def test_linear_mean_lets_the_model_extrapolate_beyond_the_trained_inputs():
+    plant = LinearPlant()
+    trials = random_trials(plant, 3, 60, 0.2, 2)
+    far = random_trials(plant, 1, 60, 2.0, 3)[0]  # ten times the trained amplitude
+    x, u = far[1][:-1], far[0]
+    truth = x @ plant.a.T + u @ plant.b.T
+    with_mean = GPDynamicsModel(4, 2, seed=0, linear_mean=True).fit(trials)
+    plain = GPDynamicsModel(4, 2, seed=0).fit(trials)
+    scale = np.abs(truth - x).max()
+    error_with = np.abs(with_mean.step(x, u)[0] - truth).max() / scale
+    error_plain = np.abs(plain.step(x, u)[0] - truth).max() / scale
+    assert error_with < 1e-3, error_with
+    assert error_plain > 10 * error_with  # the SE-only GP falls back to its prior there
+
+
+def test_linear_mean_model_jacobians_match_finite_differences():
+    plant = NonlinearPlant3()
+    rng = np.random.default_rng(4)
+    trials = [(u, plant.run_trial(u)) for u in 0.4 * rng.standard_normal((2, 30, 3))]
+    model = GPDynamicsModel(6, 3, seed=0, linear_mean=True).fit(trials)
+    x, u = trials[0][1][5:8], trials[0][0][5:8]
+    _, a, b = model.step(x, u)
+    # steps well inside each regressor's shortest length scale (original units)
+    shortest = model.x_std / np.sqrt(model.inv_sq_lengths.max(axis=0))
+    for j in range(6):
+        h = 1e-4 * shortest[j]
+        dx = np.zeros(6)
+        dx[j] = h
+        fd = (model.step(x + dx, u)[0] - model.step(x - dx, u)[0]) / (2 * h)
+        np.testing.assert_allclose(a[:, :, j], fd, rtol=1e-5, atol=1e-7)
+    for j in range(3):
+        h = 1e-4 * shortest[6 + j]
+        du = np.zeros(3)
+        du[j] = h
+        fd = (model.step(x, u + du)[0] - model.step(x, u - du)[0]) / (2 * h)
+        np.testing.assert_allclose(b[:, :, j], fd, rtol=1e-5, atol=1e-7)
+
+
+def _state_after_step(reference, anchor_output, radius, predicted_cost, step_length):
+    u = np.ones((len(reference), 1))
+    x = np.vstack([np.zeros((1, 1)), anchor_output])
+    state = initial_state(0, u, x)
+    from dataclasses import replace
+    return replace(state, radius=radius, output_weights=np.ones(1), predicted_cost=predicted_cost,
+                   step_length=step_length)
+
+
+def test_trust_region_grows_on_a_good_trial_and_moves_the_anchor():
+    reference = np.zeros((4, 1))
+    c = np.eye(1)
+    state = _state_after_step(reference, np.ones((4, 1)), 2.0, predicted_cost=1.0, step_length=2.0)
+    better = np.vstack([np.zeros((1, 1)), 0.5 * np.ones((4, 1))])  # cost 1.0: as predicted
+    new, rho = after_trial(state, 3, 2 * np.ones((4, 1)), better, reference, c)
+    assert rho == pytest.approx(1.0)
+    assert new.radius == pytest.approx(GROW_FACTOR * 2.0)
+    assert new.anchor == 3 and np.array_equal(new.anchor_states, better)
+
+
+def test_trust_region_shrinks_and_keeps_the_anchor_after_a_worse_trial():
+    reference = np.zeros((4, 1))
+    c = np.eye(1)
+    state = _state_after_step(reference, np.ones((4, 1)), 2.0, predicted_cost=1.0, step_length=2.0)
+    worse = np.vstack([np.zeros((1, 1)), 2 * np.ones((4, 1))])
+    new, rho = after_trial(state, 3, 2 * np.ones((4, 1)), worse, reference, c)
+    assert rho < 0.0
+    assert new.radius == pytest.approx(SHRINK_FACTOR * 2.0)
+    assert new.anchor == 0 and np.array_equal(new.anchor_input, state.anchor_input)
+
+
+def test_step_norm_is_in_units_of_the_probe_and_a_silent_probe_is_rejected():
+    probe = np.column_stack([np.full(10, 2.0), np.full(10, -0.5)])
+    state = initial_state(0, probe, np.zeros((11, 2)))
+    assert step_norm(probe, state.input_scale) == pytest.approx(np.sqrt(20))
+    with pytest.raises(ValueError):
+        initial_state(0, np.column_stack([np.ones(10), np.zeros(10)]), np.zeros((11, 2)))
+
+
+def test_predictive_mode_solves_a_linear_mimo_plant_exactly_once_the_radius_allows():
+    plant = LinearPlant()
+    reference = smooth_reference(50, [0.3, -0.2], plant.c @ plant.x0)
+    result = learn(plant, reference, plant.c, 0.05, trials=10, mode="predictive")
+    eps = result.normalized_errors
+    # the radius doubles from the probe's size while the model predicts exactly; then the
+    # linear-mean model is the plant and one step reaches the reference
+    assert all(later < earlier for earlier, later in zip(eps[2:], eps[3:])), eps
+    assert eps[-1] < 1e-6, eps
+
+
+def test_predictive_mode_converges_on_a_nonlinear_plant_within_input_limits():
+    plant = NonlinearPlant3()
+    reference = smooth_reference(40, [0.5, -0.4, 0.3], plant.c @ plant.x0)
+    low, high = np.full(3, -2.0), np.full(3, 2.0)
+    result = learn(plant, reference, plant.c, 0.05, trials=9, input_limits=(low, high),
+                   mode="predictive")
+    stacked = np.array(result.inputs)
+    assert np.all(stacked >= low) and np.all(stacked <= high)
+    assert result.normalized_errors[-1] < 0.02, result.normalized_errors
+
+
+def test_predictive_mode_replay_reproduces_every_input():
+    plant = NonlinearPlant3()
+    reference = smooth_reference(30, [0.4, -0.3, 0.2], plant.c @ plant.x0)
+    result = learn(plant, reference, plant.c, 0.05, trials=6, seed=3, num_inputs=3, mode="predictive")
+    replay = AIMOLE(reference, plant.c, 0.05, seed=3, num_inputs=3, mode="predictive")
+    for u, x in zip(result.inputs, result.states):
+        np.testing.assert_allclose(replay.next_input(), u, rtol=0, atol=1e-12)
+        replay.observe(u, x)
+    assert replay.last_report.anchor is not None and replay.last_report.trust_radius > 0
