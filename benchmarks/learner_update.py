@@ -41,7 +41,9 @@ from two_link_plant import TwoLinkArm, reference_motion  # noqa: E402
 from aimole_core.dynamics_model import GPDynamicsModel  # noqa: E402
 from aimole_core.excitation import lowpass_noise  # noqa: E402
 from aimole_core.gaussian_process import GaussianProcess, evenly_spaced_indices  # noqa: E402
-from aimole_core.learner import HISTORY_LENGTH, MAX_CENTRES, MAX_HYPER_POINTS, learning_update  # noqa: E402
+from aimole_core.learner import (HISTORY_LENGTH, MAX_CENTRES, MAX_HYPER_POINTS,  # noqa: E402
+                                 learning_update, predictive_update)
+from aimole_core.predictive_step import initial_state  # noqa: E402
 from aimole_core.norm_optimal import autonomous_weights, norm_optimal_step  # noqa: E402
 from aimole_core.rollout import rollout_with_jacobian  # noqa: E402
 
@@ -147,6 +149,14 @@ def main() -> None:
             timings[mode] = (time.perf_counter() - start, report.seconds)
             if mode == "paper":
                 paper_model, paper_step = model, u_next
+        # predictive mode: its own model (linear mean) warm-started by its own cold fit, the
+        # step from the last trial as anchor with the first radius
+        state = initial_state(len(trials) - 1, *trials[-1])
+        _, cold_predictive, _, _ = predictive_update(trials, state, reference, c, None, seed=0)
+        start = time.perf_counter()
+        _, _, report, _ = predictive_update(trials, state, reference, c, None, seed=0,
+                                            warm_starts=cold_predictive.log_hyperparameters)
+        timings["predictive"] = (time.perf_counter() - start, report.seconds)
         regressors, targets = GPDynamicsModel.training_data(trials, True)
         subset = evenly_spaced_indices(regressors.shape[0], MAX_HYPER_POINTS)
         sk_subset, _ = sklearn_fit_seconds(regressors, targets, subset)
@@ -189,7 +199,7 @@ def main() -> None:
     print("first learning update (cold hyperparameter search, 3 starts per GP), paper mode: "
           + ", ".join(f"N={row['n']}: {row['cold']:.2f} s" for row in rows))
     if len(rows) >= 2:
-        for mode in ("trust_region", "paper"):
+        for mode in ("predictive", "trust_region", "paper"):
             first, last = rows[0], rows[-1]
             exponent = np.log(last["timings"][mode][0] / first["timings"][mode][0]) / np.log(last["n"] / first["n"])
             print(f"growth exponent {mode}: t ~ N^{exponent:.2f} between N={first['n']} and N={last['n']}")

@@ -2,7 +2,8 @@
 
 For every reference motion and seed (default simulator, measurement noise on) it runs
 
-* AI-MOLE in the improved (default, ``trust_region``) mode and in paper mode, probes counted;
+* AI-MOLE in its default (``predictive``) mode, in the ``trust_region`` mode (session 1) and in
+  paper mode, probes counted;
 * the limit: norm-optimal ILC with the plant's true linearisation, same weights, started from
   the same first input as AI-MOLE (its first probe);
 * PD-type ILC with a zero-phase Q-filter, gains grid-searched per reference (on seed 0);
@@ -56,11 +57,11 @@ from sim_scara.measurement import DEFAULT_ANGLE_NOISE  # noqa: E402
 
 SAMPLE_TIME = 0.01
 TRIALS = 15
-METHODS = ("aimole", "paper", "predictive", "true_model", "pd_ilc", "pd_feedback")
+METHODS = ("aimole", "trust_region", "paper", "true_model", "pd_ilc", "pd_feedback")
 LABELS = {
-    "aimole": "AI-MOLE (default mode)",
+    "aimole": "AI-MOLE (default: predictive mode)",
+    "trust_region": "AI-MOLE (trust-region mode)",
     "paper": "AI-MOLE (paper mode)",
-    "predictive": "AI-MOLE (predictive mode)",
     "true_model": "NO-ILC, true linearisation",
     "pd_ilc": "PD-type ILC, tuned gains",
     "pd_feedback": "PD feedback, tuned gains",
@@ -273,7 +274,7 @@ def tune_job(method: str, variant: Variant, reference_name: str):
 def run_job(method: str, variant: Variant, reference_name: str, seed: int, tuned) -> dict:
     """One (method, variant, reference, seed) run, timed."""
     start = time.perf_counter()
-    if method in ("aimole", "paper", "predictive"):
+    if method in ("aimole", "trust_region", "paper"):
         figures = run_aimole(variant, reference_name, seed, None if method == "aimole" else method)
     elif method == "true_model":
         figures = run_true_model(variant, reference_name, seed)
@@ -331,7 +332,7 @@ def plot_curves(results: dict, variant_names, methods, references, path: Path) -
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colours = dict(zip(METHODS, ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")))
+    colours = {method: f"C{i}" for i, method in enumerate(METHODS)}  # one colour per method
     fig, axes = plt.subplots(len(variant_names), len(references),
                              figsize=(5 * len(references), 3.6 * len(variant_names)),
                              squeeze=False)
@@ -488,14 +489,15 @@ def main(argv=None) -> int:
     for key, gains in sorted(tuned.items()):
         if key[1] in names and key[0] in methods:
             print(f"\ntuned {key[0]} gains for {key[2]} ({key[1]}): {gains}")
-    plot_curves(results, names, methods, references, args.output / f"{stem}_curves.png")
     serialisable = {" | ".join(map(str, key)): value for key, value in sorted(results.items())}
     serialisable["_run"] = {"aimole_core_sha256": fingerprint, "wall_s": elapsed,
                             "workers": args.workers, "argv": sys.argv[1:] if argv is None else argv,
                             "computed_here": sorted(" | ".join(map(str, k)) for k in new_keys),
                             "tuned": {" | ".join(k): v if isinstance(v, tuple) else asdict(v)
                                       for k, v in sorted(tuned.items())}}
+    # the figures first: a failing plot must not lose minutes of runs
     (args.output / f"{stem}.json").write_text(json.dumps(serialisable, indent=1))
+    plot_curves(results, names, methods, references, args.output / f"{stem}_curves.png")
     print(f"\naimole_core sources {fingerprint}; wall time {elapsed:.0f} s with {args.workers} "
           f"workers; wrote {args.output / f'{stem}_curves.png'} and {args.output / f'{stem}.json'}")
     return 0

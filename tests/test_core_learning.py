@@ -94,14 +94,15 @@ def test_public_attributes_describe_the_learner():
     assert learner.noise_std.shape == (2,)
 
 
-def test_trust_region_learning_on_a_stiction_plant_stays_finite_and_off_the_end_stops():
+@pytest.mark.parametrize("mode", ["predictive", "trust_region"])
+def test_improved_modes_on_a_stiction_plant_stay_finite_and_off_the_end_stops(mode):
     from core_plants import StictionPlant
 
     plant = StictionPlant()
     t = np.arange(1, 61) / 60
     reference = np.stack([0.5 * np.sin(np.pi * t) ** 2, -0.3 * np.sin(np.pi * t) ** 2], 1)
     limits = (np.array([-20.0, -10.0]), np.array([20.0, 10.0]))
-    result = learn(plant, reference, plant.c, plant.ts, trials=9, input_limits=limits)
+    result = learn(plant, reference, plant.c, plant.ts, trials=9, input_limits=limits, mode=mode)
     assert all(np.all(np.isfinite(u)) for u in result.inputs)
     # every learned trial stays clear of the end stops (at twice the reference's excursion)
     assert max(np.abs(x[:, :2]).max() for x in result.states) < plant.stop

@@ -8,7 +8,7 @@ import pytest
 from aimole_core import AIMOLE, learn
 from aimole_core.dynamics_model import GPDynamicsModel, stable_linear_fit
 from aimole_core.predictive_step import (GROW_FACTOR, SHRINK_FACTOR, after_trial, initial_state,
-                                         step_norm)
+                                         model_trials, step_norm)
 from core_plants import LinearPlant, NonlinearPlant3, one_blas_thread  # noqa: F401 (autouse fixture)
 from test_core_learning import smooth_reference
 
@@ -113,6 +113,22 @@ def test_trust_region_shrinks_and_keeps_the_anchor_after_a_worse_trial():
     assert rho < 0.0
     assert new.radius == pytest.approx(SHRINK_FACTOR * 2.0)
     assert new.anchor == 0 and np.array_equal(new.anchor_input, state.anchor_input)
+
+
+def test_model_leaves_out_a_failed_long_step_but_learns_from_a_failed_short_one():
+    anchor_u = np.ones((10, 1))
+    state = initial_state(4, anchor_u, np.zeros((11, 1)))  # input scale 1, radius sqrt(10)
+
+    def trial(index, offset):
+        return (index, anchor_u + offset, np.full((11, 1), float(index)))
+
+    improving = [trial(2, 0.5), trial(3, 0.2), trial(4, 0.0)]
+    long_failure, short_failure = trial(5, 3.0), trial(6, 0.3)  # norms 9.5 and 0.95
+    chosen = model_trials(improving, [long_failure, short_failure], state, 3)
+    assert [x[0, 0] for _, x in chosen] == [3.0, 4.0, 6.0]  # newest inside the radius, in order
+    # a young model (one improving trial) learns from whatever there is, newest first
+    young = model_trials([trial(4, 0.0)], [long_failure], state, 3)
+    assert [x[0, 0] for _, x in young] == [4.0, 5.0]
 
 
 def test_step_norm_is_in_units_of_the_probe_and_a_silent_probe_is_rejected():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -101,19 +102,25 @@ def test_a_failing_node_fails_the_experiment_and_stops_the_others(tmp_path):
 
 def test_ctrl_c_stops_every_node_and_leaves_a_readable_bag(tmp_path):
     run_dir = tmp_path / "run"
+    # many trials, so that the run is surely still going when the interrupt arrives (it stops
+    # the run long before they are done); the first finished trial is read from the
+    # experiment's own output as it happens, not from a node's (buffered) log file
     experiment = subprocess.Popen(
         [sys.executable, "-m", "aimole_ros.cli", "experiment", "--references", "reach_and_inject",
-         "--trials", "15", "--duration", DURATION, "--output", str(run_dir)],
+         "--trials", "60", "--duration", DURATION, "--output", str(run_dir)],
         env=experiment_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )
+    seen = []
     try:
-        learner_log = run_dir / "logs" / "learner.log"
-        deadline = time.monotonic() + 60.0
-        while "trial 0: eps" not in (learner_log.read_text() if learner_log.exists() else ""):
-            assert time.monotonic() < deadline and experiment.poll() is None, "no trial within 60 s"
-            time.sleep(0.2)
+        deadline = time.monotonic() + 90.0
+        while not any("trial 1:" in line for line in seen):
+            assert time.monotonic() < deadline and experiment.poll() is None, "no trial within 90 s"
+            ready, _, _ = select.select([experiment.stdout], [], [], 1.0)
+            if ready:
+                seen.append(experiment.stdout.readline())
         experiment.send_signal(signal.SIGINT)
-        output, _ = experiment.communicate(timeout=60)
+        rest, _ = experiment.communicate(timeout=60)
+        output = "".join(seen) + rest
     finally:
         if experiment.poll() is None:
             experiment.kill()

@@ -18,7 +18,14 @@ predicted to do nothing; the linear part extrapolates instead, as the control-af
 mechanics of a robot do. Its state part is projected onto stable dynamics (eigenvalues of
 ``I + dg/dx`` scaled into the unit disc): iterative learning presumes a plant that returns to
 the same start each trial, and an unstable fit (e.g. steep friction near zero velocity read as
-a large negative gain) would make an ``N``-step roll-out explode.
+a large negative gain) would make an ``N``-step roll-out explode. The residual GPs' length
+scales are bounded below by one standard deviation of the data (:data:`RESIDUAL_MIN_LENGTH_SCALE`
+in normalised units): finer residual structure (e.g. the sharp Coulomb-friction step at zero
+velocity) cannot be extrapolated by a roll-out anyway, and fitting it made the model's
+Jacobians noise-fitted (on the simulated SCARA one-step state Jacobians of modulus up to 22
+where the plant's stay near 1, and a lifted ``P`` 100 times too large), which is what the
+predictive step relies on. The mean then misses that structure; the measured error of the next
+trial corrects for it, as in any ILC.
 """
 
 from __future__ import annotations
@@ -27,7 +34,11 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .gaussian_process import GaussianProcess, se_mean_and_gradient
+from .gaussian_process import GaussianProcess, default_bounds, se_mean_and_gradient
+
+#: Lower bound of the residual GPs' length scales with ``linear_mean`` (normalised inputs:
+#: one standard deviation of the training data).
+RESIDUAL_MIN_LENGTH_SCALE = 1.0
 
 
 class GPDynamicsModel:
@@ -120,10 +131,14 @@ class GPDynamicsModel:
             self.linear_gain, self.linear_offset = stable_linear_fit(
                 regressors, targets, self.num_states, self.increments)
             targets = targets - self.linear_part(regressors)
+        bounds = None
+        if self.linear_mean:
+            bounds = default_bounds(regressors.shape[1])
+            bounds[:-2, 0] = np.log(RESIDUAL_MIN_LENGTH_SCALE)
         gps = []
         for m in range(self.num_states):
             gp = GaussianProcess(max_hyper_points=self.max_hyper_points, max_centres=self.max_centres,
-                                 restarts=self.restarts, seed=self.seed + m)
+                                 restarts=self.restarts, seed=self.seed + m, bounds=bounds)
             warm = None if warm_starts is None else warm_starts[m]
             gps.append(gp.fit(regressors, targets[:, m], warm_start=warm))
         return self.use_gps(gps)

@@ -11,12 +11,12 @@ input is the next probe; afterwards every trial:
    ``u_{j+1} = u_j + (P^T W P + lambda S)^-1 P^T W e_j`` within the input limits, where
 
    * mode ``"paper"``: ``lambda = 1``, the literal method;
-   * mode ``"trust_region"`` (see :mod:`.trust_region`): ``lambda`` (and, if needed, a
+   * mode ``"trust_region"`` (the session-1 improvement, see :mod:`.trust_region`): ``lambda`` (and, if needed, a
      shortening ``2^-k`` of the step) minimises the GP's expected next-trial error among the
      steps whose predicted trajectory stays where the GPs have data (latent variance at most
      half the prior variance).
 
-Mode ``"predictive"`` (experimental, see :mod:`.predictive_step`) replaces steps 2-3: the GPs get a
+Mode ``"predictive"`` (default, see :mod:`.predictive_step`) replaces steps 2-3: the GPs get a
 stable linear mean, and the next input minimises the model's predicted error by iterated
 norm-optimal steps on the model, from the best trial so far, within a trust region that the
 measured-to-predicted improvement of each trial adapts.
@@ -37,7 +37,8 @@ from .dynamics_model import GPDynamicsModel
 from .excitation import ExcitationSearch
 from .norm_optimal import (autonomous_weights, bounded_norm_optimal_delta, norm_optimal_deltas,
                            within_limits)
-from .predictive_step import TrustState, after_trial, initial_state, predictive_delta, step_norm
+from .predictive_step import (TrustState, after_trial, initial_state, model_trials,
+                              predictive_delta, step_norm)
 from .rollout import measured_linearisation, rollout_with_jacobian
 from .trust_region import TrialContext, trust_region_damping
 from .validation import (as_finite_array, check_shape, validate_input_limits, validate_mode,
@@ -46,7 +47,7 @@ from .validation import (as_finite_array, check_shape, validate_input_limits, va
 #: Trials the dynamics GPs are trained on.
 HISTORY_LENGTH = 3
 #: Learning modes; the first is the default (measured better, see benchmarks/mode_comparison.py).
-MODES = ("trust_region", "paper", "predictive")
+MODES = ("predictive", "trust_region", "paper")
 #: At most this many training points for the hyperparameters, and centres of the predictor.
 MAX_HYPER_POINTS = 200
 MAX_CENTRES = 300
@@ -209,21 +210,17 @@ def predictive_update(
     input_limits: Optional[Tuple[np.ndarray, np.ndarray]],
     seed: int,
     warm_starts: Optional[List[np.ndarray]] = None,
-    anchor_in_trials: bool = True,
 ) -> Tuple[np.ndarray, GPDynamicsModel, UpdateReport, TrustState]:
     """One predictive-mode update (see :mod:`.predictive_step`).
 
     Parameters
     ----------
     trials : list of (u, x)
-        The last trials, oldest first.
+        The trials to train the model on, oldest first (the anchor among them).
     state : TrustState
         After :func:`.predictive_step.after_trial` for the last trial.
     reference, output_matrix, input_limits, seed, warm_starts
         As for :func:`learning_update`.
-    anchor_in_trials : bool
-        Whether the anchor is among ``trials``; if not it replaces the oldest in the model's
-        training data (the step starts from it, so the model must know it).
 
     Returns
     -------
@@ -232,8 +229,6 @@ def predictive_update(
     num_outputs, num_states = output_matrix.shape
     num_inputs = trials[-1][0].shape[1]
     training = trials[-HISTORY_LENGTH:]
-    if not anchor_in_trials:
-        training = training[-(HISTORY_LENGTH - 1):] + [(state.anchor_input, state.anchor_states)]
     seconds: Dict[str, float] = {}
     start = time.perf_counter()
     model = GPDynamicsModel(num_states, num_inputs, max_hyper_points=MAX_HYPER_POINTS,
@@ -277,10 +272,10 @@ class AIMOLE:
         Seconds per sample (used for the excitation's frequency content).
     input_limits : (low, high), optional
         Arrays of shape ``(R,)``; every proposed input respects them. They also fix ``R``.
-    mode : {None, "trust_region", "paper", "predictive"}
-        ``None`` selects the default (``"trust_region"``: it never stalled or overshot in the
-        benchmark); ``"paper"`` is the literal method with ``lambda = 1``; ``"predictive"``
-        learns much faster when it works but is not yet robust (docs/BENCHMARKS.md).
+    mode : {None, "predictive", "trust_region", "paper"}
+        ``None`` selects the default (``"predictive"``, measured best, docs/BENCHMARKS.md);
+        ``"trust_region"`` the single damped step of session 1 (slow but very cautious);
+        ``"paper"`` the literal method with ``lambda = 1``.
     seed : int
         Seeds the probe noise and the GP hyperparameter restarts.
     num_inputs : int, optional
@@ -336,6 +331,10 @@ class AIMOLE:
         self._first_error_norm: Optional[float] = None
         self._warm_starts: Optional[List[np.ndarray]] = None
         self._trust: Optional[TrustState] = None
+        # predictive mode: trials that improved on their anchor (the last probe included), and
+        # the others (see predictive_step.model_trials)
+        self._improving: List[Tuple[int, np.ndarray, np.ndarray]] = []
+        self._others: List[Tuple[int, np.ndarray, np.ndarray]] = []
         self._next_input = self._excitation.next_probe()
         self.phase = "probing"
         self.normalized_errors: List[float] = []
@@ -397,6 +396,7 @@ class AIMOLE:
 
         # compute everything first, then commit: a failure leaves the learner as it was
         excitation, phase, trust = self._excitation, self.phase, self._trust
+        improving, others = self._improving, self._others
         report, model, warm, seconds = self.last_report, self.model, self._warm_starts, 0.0
         index = self.num_trials
         if phase == "probing":
@@ -407,14 +407,19 @@ class AIMOLE:
                 phase = "learning"
                 if self.mode == "predictive":
                     trust = initial_state(index, u, x)
+                    improving = [(index - len(trials) + 1 + k, *t) for k, t in enumerate(trials)]
         elif self.mode == "predictive":
             trust, ratio = after_trial(trust, index, u, x, self.reference, self.output_matrix)
+            if trust.anchor == index:
+                improving = (improving + [(index, u, x)])[-HISTORY_LENGTH:]
+            else:
+                others = (others + [(index, u, x)])[-HISTORY_LENGTH:]
         if phase == "learning":
             start = time.perf_counter()
             if self.mode == "predictive":
                 next_input, model, report, trust = predictive_update(
-                    trials, trust, self.reference, self.output_matrix, self.input_limits,
-                    self.seed, warm, anchor_in_trials=trust.anchor > index - HISTORY_LENGTH)
+                    model_trials(improving, others, trust, HISTORY_LENGTH), trust, self.reference, self.output_matrix, self.input_limits,
+                    self.seed, warm)
                 if self.phase == "learning":
                     report = replace(report, ratio=ratio)
             else:
@@ -425,6 +430,7 @@ class AIMOLE:
             seconds = time.perf_counter() - start
 
         self._excitation, self.phase, self._trust = excitation, phase, trust
+        self._improving, self._others = improving, others
         self._trials = trials
         self._first_error_norm = first
         self.normalized_errors.append(eps)

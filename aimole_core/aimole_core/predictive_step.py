@@ -21,16 +21,17 @@ Trust region over trials. ``||delta||_q`` measures the step in units of the last
 amplitude per input, so the first radius (the probe's own size) means "at most double what
 was tried". After each trial the ratio of measured to predicted reduction,
 ``rho = (J_anchor - J_new) / (J_anchor - J_pred)``, updates the radius with the textbook rule
-(Nocedal & Wright, Algorithm 4.1: ``/4`` below ``1/4``, ``x2`` above ``3/4`` when the step used
-the radius); a trial that made the error worse is not built upon: the next step starts again
-from the best trial so far (the *anchor*), with the new trial's data in the model. None of these
-constants depends on the plant.
+(Nocedal & Wright, Algorithm 4.1: a quarter below ``1/4``, ``x2`` above
+``3/4`` when the step used the radius); a trial that made the error worse is not built upon:
+the next step starts again from the best trial so far (the *anchor*), and the model leaves out
+the data of a failed long step (see :func:`model_trials`).
+None of these constants depends on the plant.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Optional, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 
@@ -45,6 +46,8 @@ DAMPING_RANGE = (1e-9, 1e9)
 #: Trust-region ratio thresholds and factors (Nocedal & Wright, Algorithm 4.1).
 SHRINK_BELOW, GROW_ABOVE = 0.25, 0.75
 SHRINK_FACTOR, GROW_FACTOR = 0.25, 2.0
+#: One trial: its number, applied input and measured states.
+Trial = Tuple[int, np.ndarray, np.ndarray]
 #: A step counts as "at the radius" above this share of it.
 AT_RADIUS = 0.9
 
@@ -136,6 +139,41 @@ def after_trial(
     return state, float(rho)
 
 
+def model_trials(improving: List[Trial], others: List[Trial], state: TrustState,
+                 history: int) -> List[Trial]:
+    """The trials the model learns from.
+
+    The latest ``history`` among the trials that improved on their anchor (the probes count as
+    such) and the other trials whose input lies within the (new) trust radius of the anchor's;
+    while there are fewer, the latest remaining others fill up. A trial that failed by going
+    too far lies outside the shrunken radius: its data come from where the model was wrong
+    (on a robot often another regime, e.g. an end stop) and where the next, shorter step will
+    not go. A failed short step lies inside and is kept: the model must learn what it got wrong
+    right next to the anchor, or it would propose the same step again.
+
+    Parameters
+    ----------
+    improving, others : list of (index, u, x)
+        Trial number and data, both oldest first.
+    state : TrustState
+        Anchor and radius after the last trial.
+    history : int
+        ``H``.
+
+    Returns
+    -------
+    list of (u, x)
+        Oldest first.
+    """
+    inside = [t for t in others
+              if step_norm(t[1] - state.anchor_input, state.input_scale) <= state.radius]
+    chosen = sorted(improving + inside, key=lambda t: t[0])[-history:]
+    if len(chosen) < history:
+        rest = [t for t in others if all(t[0] != c[0] for c in chosen)]
+        chosen = sorted(chosen + rest[len(rest) - (history - len(chosen)):], key=lambda t: t[0])
+    return [(u, x) for _, u, x in chosen]
+
+
 def predictive_delta(
     model: SteppableModel,
     state: TrustState,
@@ -213,8 +251,8 @@ def predictive_delta(
         p = np.where(np.isfinite(p), p, 0.0)
         with np.errstate(all="ignore"):
             step = norm_optimal_deltas(p, reference - output, w_bar, s_bar, [FIRST_DAMPING])[0]
-        if np.all(np.isfinite(step)) and np.any(step):
-            length = step_norm(step, state.input_scale)
+        length = step_norm(step, state.input_scale) if np.all(np.isfinite(step)) else 0.0
+        if length > 0.0:
             delta = admissible(step * min(1.0, SHRINK_FACTOR * state.radius / length))
             output = output + (p @ delta.reshape(-1)).reshape(output.shape)
             cost = weighted_cost(reference, output, w_bar)
