@@ -1,4 +1,4 @@
-"""Learning curves of the two AI-MOLE modes, and of norm-optimal ILC with the true linearisation.
+"""Learning curves of the AI-MOLE modes, and of norm-optimal ILC with the true linearisation.
 
 Plant: the planar two-link arm of ``two_link_plant.py`` with white measurement noise on every
 state; reference: a 3 s rest-to-rest joint motion. Every run has the same trial budget, probes
@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "aimole_core"))
 from two_link_plant import TwoLinkArm, arm_derivative, reference_motion  # noqa: E402
 
 from aimole_core import AIMOLE, autonomous_weights, lifted_jacobian, norm_optimal_step  # noqa: E402
+from aimole_core.learner import MODES  # noqa: E402
 
 
 def true_lifted_jacobian(plant: TwoLinkArm, u: np.ndarray) -> np.ndarray:
@@ -91,7 +92,7 @@ def main() -> None:
     for noise in args.noise:
         print(f"noise std {noise:g} on every state, N=300, {args.trials} trials (probes included)")
         curves = {}
-        for mode in ("trust_region", "paper"):
+        for mode in MODES:
             eps, probes, worst = aimole_curve(mode, noise, reference, args.trials, args.seed)
             curves[mode] = eps
             print(f"  {mode:>12}: probes {probes}, eps@5 {eps[4]:.4f}, eps@10 {eps[9]:.4f}, "

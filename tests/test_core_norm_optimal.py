@@ -40,6 +40,28 @@ def test_spectral_norm_equals_dense_svd():
     assert spectral_norm(causal, (2, 3)) == pytest.approx(np.linalg.norm(causal, 2), rel=1e-9)
 
 
+def test_spectral_norm_falls_back_to_the_dense_svd_when_lanczos_fails(monkeypatch):
+    from scipy.sparse.linalg import ArpackNoConvergence
+
+    import aimole_core.norm_optimal as norm_optimal
+
+    def failing_svds(*args, **kwargs):
+        raise ArpackNoConvergence("no convergence", np.array([]), np.array([]))
+
+    monkeypatch.setattr(norm_optimal, "svds", failing_svds)
+    matrix = np.tril(np.random.default_rng(2).normal(size=(120, 200)))
+    assert spectral_norm(matrix) == pytest.approx(np.linalg.norm(matrix, 2), rel=1e-12)
+
+
+def test_spectral_norm_rejects_non_finite_matrices():
+    matrix = np.ones((100, 100))
+    matrix[3, 7] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        spectral_norm(matrix)
+    with pytest.raises(ValueError, match="non-finite"):
+        autonomous_weights(np.full((4, 4), np.inf), 2, 2)
+
+
 def test_autonomous_weights_are_the_block_spectral_norms(problem):
     _, g, *_ = problem
     w_bar, s_bar = autonomous_weights(g, 2, 2)

@@ -11,7 +11,7 @@ input is the next probe; afterwards every trial:
    ``u_{j+1} = u_j + (P^T W P + lambda S)^-1 P^T W e_j`` within the input limits, where
 
    * mode ``"paper"``: ``lambda = 1``, the literal method;
-   * mode ``"trust_region"`` (the session-1 improvement, see :mod:`.trust_region`): ``lambda`` (and, if needed, a
+   * mode ``"trust_region"`` (see :mod:`.trust_region`): ``lambda`` (and, if needed, a
      shortening ``2^-k`` of the step) minimises the GP's expected next-trial error among the
      steps whose predicted trajectory stays where the GPs have data (latent variance at most
      half the prior variance).
@@ -46,7 +46,7 @@ from .validation import (as_finite_array, check_shape, validate_input_limits, va
 
 #: Trials the dynamics GPs are trained on.
 HISTORY_LENGTH = 3
-#: Learning modes; the first is the default (measured better, see benchmarks/mode_comparison.py).
+#: Learning modes; the first is the default (measured best on the simulated SCARA: docs/BENCHMARKS.md).
 MODES = ("predictive", "trust_region", "paper")
 #: At most this many training points for the hyperparameters, and centres of the predictor.
 MAX_HYPER_POINTS = 200
@@ -417,8 +417,9 @@ class AIMOLE:
         if phase == "learning":
             start = time.perf_counter()
             if self.mode == "predictive":
+                training = model_trials(improving, others, trust, HISTORY_LENGTH)
                 next_input, model, report, trust = predictive_update(
-                    model_trials(improving, others, trust, HISTORY_LENGTH), trust, self.reference, self.output_matrix, self.input_limits,
+                    training, trust, self.reference, self.output_matrix, self.input_limits,
                     self.seed, warm)
                 if self.phase == "learning":
                     report = replace(report, ratio=ratio)

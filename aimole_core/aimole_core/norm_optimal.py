@@ -28,7 +28,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 from scipy.linalg import solveh_banded
 from scipy.optimize import lsq_linear
-from scipy.sparse.linalg import LinearOperator, svds
+from scipy.sparse.linalg import ArpackError, LinearOperator, svds
 
 #: Below this smaller dimension a dense SVD is as fast as an iterative one.
 _DENSE_NORM_SIZE = 64
@@ -47,14 +47,26 @@ def spectral_norm(matrix: np.ndarray, block_shape: Tuple[int, int] = (0, 0)) -> 
     Returns
     -------
     float
+
+    Raises
+    ------
+    ValueError
+        If ``matrix`` has non-finite entries.
     """
+    if not np.all(np.isfinite(matrix)):
+        raise ValueError("the matrix has non-finite entries (a diverged model or Jacobian)")
     if min(matrix.shape) <= _DENSE_NORM_SIZE:
         return float(np.linalg.norm(matrix, 2))
     if not np.any(matrix):
         return 0.0
     operator = causal_operator(matrix, *block_shape) if block_shape[0] else matrix
     start = np.ones(min(matrix.shape)) / np.sqrt(min(matrix.shape))  # deterministic
-    return float(svds(operator, k=1, v0=start, tol=1e-10, return_singular_vectors=False)[0])
+    try:
+        return float(svds(operator, k=1, v0=start, tol=1e-10, return_singular_vectors=False)[0])
+    except ArpackError:
+        # Lanczos can fail on badly scaled matrices (seen with a diverged GP model); the dense
+        # SVD is slower but always answers
+        return float(np.linalg.norm(matrix, 2))
 
 
 def autonomous_weights(
