@@ -84,6 +84,65 @@ def test_linear_mean_model_jacobians_match_finite_differences():
         np.testing.assert_allclose(b[:, :, j], fd, rtol=1e-5, atol=1e-7)
 
 
+def test_linear_only_model_predicts_with_the_linear_map_alone():
+    plant = NonlinearPlant3()
+    rng = np.random.default_rng(5)
+    trials = [(u, plant.run_trial(u)) for u in 0.4 * rng.standard_normal((2, 30, 3))]
+    model = GPDynamicsModel(6, 3, seed=0, linear_mean=True).fit(trials)
+    linear = model.linear_only()
+    x, u = trials[1][1][:-1], trials[1][0]
+    x_next, a, b = linear.step(x, u)
+    np.testing.assert_allclose(x_next, x + model.linear_part(np.hstack([x, u])), atol=1e-12)
+    np.testing.assert_allclose(a, np.broadcast_to(np.eye(6) + model.linear_gain[:6].T, a.shape))
+    np.testing.assert_allclose(b, np.broadcast_to(model.linear_gain[6:].T, b.shape))
+    # the fitted model itself is untouched (the residual still shapes its prediction)
+    assert np.abs(model.step(x, u)[0] - x_next).max() > 1e-6
+    with pytest.raises(ValueError, match="linear_mean"):
+        GPDynamicsModel(6, 3, seed=0).fit(trials).linear_only()
+
+
+@pytest.mark.parametrize("shrink", [0.0, 1e-9])
+def test_predictive_update_falls_back_to_the_linear_part_when_the_gp_step_is_unmeasurable(
+        monkeypatch, shrink):
+    import aimole_core.learner as learner_module
+
+    plant = NonlinearPlant3()
+    rng = np.random.default_rng(6)
+    trials = [(u, plant.run_trial(u)) for u in 0.4 * rng.standard_normal((3, 30, 3))]
+    reference = 0.3 * np.ones((30, 3))
+    state = initial_state(2, *trials[-1])
+    noise_std = np.full(3, 1e-4)
+    real_delta = learner_module.predictive_delta
+    seen = []
+
+    def degenerate_for_the_gp(model, *args):
+        # stands in for a GP model whose roll-out explodes along the anchor: no step, or one
+        # far too small to show above the measurement noise
+        seen.append(bool(np.any(model.weights)))
+        delta, cost, damping, output = real_delta(model, *args)
+        return (shrink * delta if seen[-1] else delta), cost, damping, output
+
+    monkeypatch.setattr(learner_module, "predictive_delta", degenerate_for_the_gp)
+    u_next, model, _, new_state = learner_module.predictive_update(
+        trials, state, reference, plant.c, None, seed=0, noise_std=noise_std)
+    assert seen == [True, False]  # the GP model first, then its linear part
+    assert not np.any(model.weights)
+    assert new_state.step_length > 0.1  # a real step (the radius is sqrt(90) probe units)
+    assert not np.array_equal(u_next, state.anchor_input)
+
+
+def test_predictive_update_keeps_a_measurable_gp_step():
+    import aimole_core.learner as learner_module
+
+    plant = NonlinearPlant3()
+    rng = np.random.default_rng(6)
+    trials = [(u, plant.run_trial(u)) for u in 0.4 * rng.standard_normal((3, 30, 3))]
+    state = initial_state(2, *trials[-1])
+    _, model, _, new_state = learner_module.predictive_update(
+        trials, state, 0.3 * np.ones((30, 3)), plant.c, None, seed=0, noise_std=np.full(3, 1e-4))
+    assert np.any(model.weights) and new_state.step_length > 0.1
+
+
 def _state_after_step(reference, anchor_output, radius, predicted_cost, step_length):
     u = np.ones((len(reference), 1))
     x = np.vstack([np.zeros((1, 1)), anchor_output])

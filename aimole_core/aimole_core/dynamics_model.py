@@ -30,6 +30,7 @@ trial corrects for it, as in any ILC.
 
 from __future__ import annotations
 
+import copy
 from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -146,6 +147,30 @@ class GPDynamicsModel:
     def linear_part(self, regressors: np.ndarray) -> np.ndarray:
         """The linear map's prediction of the targets at ``[x; u]`` rows, shape ``(K, M)``."""
         return regressors @ self.linear_gain + self.linear_offset
+
+    def linear_only(self) -> "GPDynamicsModel":
+        """A copy that predicts with the stable linear map alone (the residual GPs' mean is 0).
+
+        The fallback where the residual makes the model degenerate along a trajectory (on long
+        trials its roll-out can grow without bound); the variance is the fitted model's.
+
+        Returns
+        -------
+        GPDynamicsModel
+            Shares the fitted GPs with ``self``.
+
+        Raises
+        ------
+        ValueError
+            If the model is not fitted or has no linear mean.
+        """
+        self._require_fit()
+        if not self.linear_mean:
+            raise ValueError("linear_only needs a model fitted with linear_mean=True")
+        linear = copy.copy(self)
+        linear.weights = np.zeros_like(self.weights)
+        linear.y_mean = np.zeros_like(self.y_mean)
+        return linear
 
     def use_gps(self, gps: List[GaussianProcess]) -> "GPDynamicsModel":
         """Predict with these fitted GPs, one per state, all trained on the same regressors.

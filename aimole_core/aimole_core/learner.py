@@ -210,6 +210,7 @@ def predictive_update(
     input_limits: Optional[Tuple[np.ndarray, np.ndarray]],
     seed: int,
     warm_starts: Optional[List[np.ndarray]] = None,
+    noise_std: Optional[np.ndarray] = None,
 ) -> Tuple[np.ndarray, GPDynamicsModel, UpdateReport, TrustState]:
     """One predictive-mode update (see :mod:`.predictive_step`).
 
@@ -221,10 +222,15 @@ def predictive_update(
         After :func:`.predictive_step.after_trial` for the last trial.
     reference, output_matrix, input_limits, seed, warm_starts
         As for :func:`learning_update`.
+    noise_std : ndarray, shape (O,), optional
+        Measurement noise per output. A step whose effect on the output the model's linear
+        part puts below it everywhere counts as no step, and the update falls back to the
+        linear part (:meth:`.GPDynamicsModel.linear_only`). Without it only a zero step does.
 
     Returns
     -------
     u_next, model, report, state
+        ``model`` is the one the step was computed with (the GP model or its linear part).
     """
     num_outputs, num_states = output_matrix.shape
     num_inputs = trials[-1][0].shape[1]
@@ -235,20 +241,34 @@ def predictive_update(
                             max_centres=MAX_CENTRES, seed=seed, linear_mean=True)
     model.fit(training, warm_starts)
     seconds["fit"] = time.perf_counter() - start
+    # The stable linear part judges whether a step is measurable: its effect on the output
+    # must exceed the measurement noise somewhere. The GP model can be degenerate along the
+    # anchor (seen on 6 s trials: the residual GPs' roll-out grows by 1e8-1e140 over 600
+    # samples), and then every real step looks ruinous to it and it returns none or one of
+    # norm 1e-11-1e-4: the trial would repeat the anchor and teach the model nothing. The
+    # linear part alone then still gives a direction.
+    linear = model.linear_only()
     start = time.perf_counter()
-    p = measured_linearisation(model, state.anchor_states, state.anchor_input, output_matrix)
+    p_model, p_linear = (measured_linearisation(m, state.anchor_states, state.anchor_input,
+                                                output_matrix) for m in (model, linear))
     seconds["rollout"] = time.perf_counter() - start
-    start = time.perf_counter()
-    w_bar, s_bar = _autonomous_weights_or_ones(np.where(np.isfinite(p), p, 0.0), num_outputs,
-                                               num_inputs)
-    seconds["weights"] = time.perf_counter() - start
-    start = time.perf_counter()
-    delta, predicted_cost, damping, predicted_next = predictive_delta(model, state, reference, output_matrix,
-                                                      w_bar, s_bar, input_limits)
+    noise = np.zeros(num_outputs) if noise_std is None else np.asarray(noise_std, dtype=float)
+    for attempt, p in ((model, p_model), (linear, p_linear)):
+        start = time.perf_counter()
+        w_bar, s_bar = _autonomous_weights_or_ones(np.where(np.isfinite(p), p, 0.0), num_outputs,
+                                                   num_inputs)
+        seconds["weights"] = time.perf_counter() - start
+        start = time.perf_counter()
+        delta, predicted_cost, damping, predicted_next = predictive_delta(
+            attempt, state, reference, output_matrix, w_bar, s_bar, input_limits)
+        seconds["step"] = time.perf_counter() - start
+        change = (p_linear @ delta.reshape(-1)).reshape(-1, num_outputs)
+        if np.any(np.sqrt(np.mean(change**2, axis=0)) > noise):
+            break
+    model = attempt
     u_next = state.anchor_input + delta
     if input_limits is not None:  # the solver's iterates are projected; guard rounding
         u_next = np.clip(u_next, input_limits[0], input_limits[1])
-    seconds["step"] = time.perf_counter() - start
     new_state = replace(state, output_weights=w_bar, predicted_cost=predicted_cost,
                         step_length=step_norm(delta, state.input_scale))
     constrained = input_limits is not None and bool(
@@ -420,7 +440,7 @@ class AIMOLE:
                 training = model_trials(improving, others, trust, HISTORY_LENGTH)
                 next_input, model, report, trust = predictive_update(
                     training, trust, self.reference, self.output_matrix, self.input_limits,
-                    self.seed, warm)
+                    self.seed, warm, noise_std=self.noise_std)
                 if self.phase == "learning":
                     report = replace(report, ratio=ratio)
             else:
