@@ -116,6 +116,21 @@ class LearningResult:
     mode: str = MODES[0]
 
 
+def _autonomous_weights_or_ones(p: np.ndarray, num_outputs: int, num_inputs: int,
+                                every_output: bool = False):
+    """The paper's weights of a finite ``P``, or ones where it gives no finite scale.
+
+    ``every_output`` also falls back to ones when an output gets weight 0 (no input affects
+    it): the predictive mode's cost and trust ratio must see every output.
+    """
+    with np.errstate(all="ignore"):
+        w_bar, s_bar = autonomous_weights(p, num_outputs, num_inputs)
+    usable = np.all(np.isfinite(w_bar)) and np.all(np.isfinite(s_bar)) and np.all(s_bar > 0.0)
+    if not usable or (every_output and not np.all(w_bar > 0.0)):
+        return np.ones(num_outputs), np.ones(num_inputs)
+    return w_bar, s_bar
+
+
 def learning_update(
     trials: List[Tuple[np.ndarray, np.ndarray]],
     reference: np.ndarray,
@@ -166,10 +181,7 @@ def learning_update(
         # a degenerate (e.g. unstable, contact-stiff) model: keep what is finite, so the step
         # stays finite and the trust region judges it by the roll-out
         p = np.where(np.isfinite(p), p, 0.0)
-    with np.errstate(all="ignore"):
-        w_bar, s_bar = autonomous_weights(p, num_outputs, u.shape[1])
-    if not (np.all(np.isfinite(w_bar)) and np.all(np.isfinite(s_bar)) and np.all(s_bar > 0.0)):
-        w_bar, s_bar = np.ones(num_outputs), np.ones(u.shape[1])  # no scale to normalise by
+    w_bar, s_bar = _autonomous_weights_or_ones(p, num_outputs, u.shape[1])
     seconds["weights"] = time.perf_counter() - start
 
     start = time.perf_counter()
@@ -190,16 +202,6 @@ def learning_update(
     u_next = u + delta if np.all(np.isfinite(delta)) else u.copy()
     seconds["step"] = time.perf_counter() - start
     return u_next, model, UpdateReport(damping, bool(constrained), seconds, y_hat, scale)
-
-
-def _autonomous_weights_or_ones(p: np.ndarray, num_outputs: int, num_inputs: int):
-    """The paper's weights, or ones where a degenerate ``P`` gives no finite scale."""
-    with np.errstate(all="ignore"):
-        w_bar, s_bar = autonomous_weights(p, num_outputs, num_inputs)
-    if not (np.all(np.isfinite(w_bar)) and np.all(np.isfinite(s_bar)) and np.all(s_bar > 0.0)
-            and np.all(w_bar > 0.0)):
-        return np.ones(num_outputs), np.ones(num_inputs)
-    return w_bar, s_bar
 
 
 def predictive_update(
@@ -256,12 +258,12 @@ def predictive_update(
     for attempt, p in ((model, p_model), (linear, p_linear)):
         start = time.perf_counter()
         w_bar, s_bar = _autonomous_weights_or_ones(np.where(np.isfinite(p), p, 0.0), num_outputs,
-                                                   num_inputs)
-        seconds["weights"] = time.perf_counter() - start
+                                                   num_inputs, every_output=True)
+        seconds["weights"] = seconds.get("weights", 0.0) + time.perf_counter() - start
         start = time.perf_counter()
         delta, predicted_cost, damping, predicted_next = predictive_delta(
             attempt, state, reference, output_matrix, w_bar, s_bar, input_limits)
-        seconds["step"] = time.perf_counter() - start
+        seconds["step"] = seconds.get("step", 0.0) + time.perf_counter() - start
         change = (p_linear @ delta.reshape(-1)).reshape(-1, num_outputs)
         if np.any(np.sqrt(np.mean(change**2, axis=0)) > noise):
             break

@@ -170,7 +170,7 @@ def model_trials(improving: List[Trial], others: List[Trial], state: TrustState,
     chosen = sorted(improving + inside, key=lambda t: t[0])[-history:]
     if len(chosen) < history:
         rest = [t for t in others if all(t[0] != c[0] for c in chosen)]
-        chosen = sorted(chosen + rest[len(rest) - (history - len(chosen)):], key=lambda t: t[0])
+        chosen = sorted(chosen + rest[-(history - len(chosen)):], key=lambda t: t[0])
     return [(u, x) for _, u, x in chosen]
 
 
