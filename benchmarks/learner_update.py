@@ -42,8 +42,7 @@ from aimole_core.dynamics_model import GPDynamicsModel  # noqa: E402
 from aimole_core.excitation import lowpass_noise  # noqa: E402
 from aimole_core.gaussian_process import GaussianProcess, evenly_spaced_indices  # noqa: E402
 from aimole_core.learner import (HISTORY_LENGTH, MAX_CENTRES, MAX_HYPER_POINTS,  # noqa: E402
-                                 learning_update, predictive_update)
-from aimole_core.predictive_step import initial_state  # noqa: E402
+                                 learning_update)
 from aimole_core.norm_optimal import autonomous_weights, norm_optimal_step  # noqa: E402
 from aimole_core.rollout import rollout_with_jacobian  # noqa: E402
 
@@ -151,11 +150,10 @@ def main() -> None:
                 paper_model, paper_step = model, u_next
         # predictive mode: its own model (linear mean) warm-started by its own cold fit, the
         # step from the last trial as anchor with the first radius
-        state = initial_state(len(trials) - 1, *trials[-1])
-        _, cold_predictive, _, _ = predictive_update(trials, state, reference, c, None, seed=0)
+        _, cold_predictive, _ = learning_update(trials, reference, c, None, "predictive", seed=0)
         start = time.perf_counter()
-        _, _, report, _ = predictive_update(trials, state, reference, c, None, seed=0,
-                                            warm_starts=cold_predictive.log_hyperparameters)
+        _, _, report = learning_update(trials, reference, c, None, "predictive", seed=0,
+                                       warm_starts=cold_predictive.log_hyperparameters)
         timings["predictive"] = (time.perf_counter() - start, report.seconds)
         regressors, targets = GPDynamicsModel.training_data(trials, True)
         subset = evenly_spaced_indices(regressors.shape[0], MAX_HYPER_POINTS)

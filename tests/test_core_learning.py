@@ -110,25 +110,22 @@ def test_improved_modes_on_a_stiction_plant_stay_finite_and_off_the_end_stops(mo
     assert learning and min(learning) < 1.0
 
 
-def test_a_degenerate_jacobian_never_lets_a_non_finite_step_out():
+def test_a_degenerate_jacobian_never_lets_a_non_finite_step_out(monkeypatch):
     from aimole_core.learner import learning_update
-    import aimole_core.learner as learner_module
+    import aimole_core.trust_region as trust_region_module
 
     plant = LinearPlant()
     reference = smooth_reference(30, [0.3, -0.2], plant.c @ plant.x0)
     u = 0.1 * np.sin(np.arange(30)[:, None] * np.array([0.2, 0.3]))
     trials = [(u, plant.run_trial(u)), (2 * u, plant.run_trial(2 * u))]
-    real = learner_module.measured_linearisation
+    real = trust_region_module.measured_linearisation
 
     def exploding(*args):
         p = real(*args)
         p[-2:, :2] = np.inf  # what an unstable contact-stiff model produces over a long trial
         return p * 1e300
 
-    learner_module.measured_linearisation = exploding
-    try:
-        u_next, _, report = learning_update(trials, reference, plant.c, None, "trust_region", 0)
-    finally:
-        learner_module.measured_linearisation = real
+    monkeypatch.setattr(trust_region_module, "measured_linearisation", exploding)
+    u_next, _, report = learning_update(trials, reference, plant.c, None, "trust_region", 0)
     assert np.all(np.isfinite(u_next))
     assert np.isfinite(report.damping) and 0.0 < report.step_scale <= 1.0

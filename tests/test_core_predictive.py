@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aimole_core import AIMOLE, learn
+from aimole_core import AIMOLE, Trial, learn, learning_update
 from aimole_core.dynamics_model import GPDynamicsModel, stable_linear_fit
 from aimole_core.predictive_step import (GROW_FACTOR, SHRINK_FACTOR, after_trial, initial_state,
                                          model_trials, step_norm)
@@ -102,17 +102,16 @@ def test_linear_only_model_predicts_with_the_linear_map_alone():
 
 
 @pytest.mark.parametrize("shrink", [0.0, 1e-9])
-def test_predictive_update_falls_back_to_the_linear_part_when_the_gp_step_is_unmeasurable(
+def test_predictive_rule_falls_back_to_the_linear_part_when_the_gp_step_is_unmeasurable(
         monkeypatch, shrink):
-    import aimole_core.learner as learner_module
+    import aimole_core.predictive_step as predictive_module
 
     plant = NonlinearPlant3()
     rng = np.random.default_rng(6)
     trials = [(u, plant.run_trial(u)) for u in 0.4 * rng.standard_normal((3, 30, 3))]
     reference = 0.3 * np.ones((30, 3))
-    state = initial_state(2, *trials[-1])
     noise_std = np.full(3, 1e-4)
-    real_delta = learner_module.predictive_delta
+    real_delta = predictive_module.predictive_delta
     seen = []
 
     def degenerate_for_the_gp(model, *args):
@@ -122,25 +121,25 @@ def test_predictive_update_falls_back_to_the_linear_part_when_the_gp_step_is_unm
         delta, cost, damping, output = real_delta(model, *args)
         return (shrink * delta if seen[-1] else delta), cost, damping, output
 
-    monkeypatch.setattr(learner_module, "predictive_delta", degenerate_for_the_gp)
-    u_next, model, _, new_state = learner_module.predictive_update(
-        trials, state, reference, plant.c, None, seed=0, noise_std=noise_std)
+    monkeypatch.setattr(predictive_module, "predictive_delta", degenerate_for_the_gp)
+    u_next, model, report = learning_update(trials, reference, plant.c, None, "predictive",
+                                            seed=0, noise_std=noise_std)
     assert seen == [True, False]  # the GP model first, then its linear part
-    assert not np.any(model.weights)
-    assert new_state.step_length > 0.1  # a real step (the radius is sqrt(90) probe units)
-    assert not np.array_equal(u_next, state.anchor_input)
+    assert not np.any(model.weights) and report.linear_only
+    anchor_u = trials[-1][0]
+    # a real step (the radius is sqrt(90) probe units)
+    assert step_norm(u_next - anchor_u, np.sqrt(np.mean(anchor_u**2, axis=0))) > 0.1
 
 
-def test_predictive_update_keeps_a_measurable_gp_step():
-    import aimole_core.learner as learner_module
-
+def test_predictive_rule_keeps_a_measurable_gp_step():
     plant = NonlinearPlant3()
     rng = np.random.default_rng(6)
     trials = [(u, plant.run_trial(u)) for u in 0.4 * rng.standard_normal((3, 30, 3))]
-    state = initial_state(2, *trials[-1])
-    _, model, _, new_state = learner_module.predictive_update(
-        trials, state, 0.3 * np.ones((30, 3)), plant.c, None, seed=0, noise_std=np.full(3, 1e-4))
-    assert np.any(model.weights) and new_state.step_length > 0.1
+    u_next, model, report = learning_update(trials, 0.3 * np.ones((30, 3)), plant.c, None,
+                                            "predictive", seed=0, noise_std=np.full(3, 1e-4))
+    anchor_u = trials[-1][0]
+    assert np.any(model.weights) and not report.linear_only
+    assert step_norm(u_next - anchor_u, np.sqrt(np.mean(anchor_u**2, axis=0))) > 0.1
 
 
 def _state_after_step(reference, anchor_output, radius, predicted_cost, step_length):
@@ -179,15 +178,15 @@ def test_model_leaves_out_a_failed_long_step_but_learns_from_a_failed_short_one(
     state = initial_state(4, anchor_u, np.zeros((11, 1)))  # input scale 1, radius sqrt(10)
 
     def trial(index, offset):
-        return (index, anchor_u + offset, np.full((11, 1), float(index)))
+        return Trial(index, anchor_u + offset, np.full((11, 1), float(index)))
 
     improving = [trial(2, 0.5), trial(3, 0.2), trial(4, 0.0)]
     long_failure, short_failure = trial(5, 3.0), trial(6, 0.3)  # norms 9.5 and 0.95
     chosen = model_trials(improving, [long_failure, short_failure], state, 3)
-    assert [x[0, 0] for _, x in chosen] == [3.0, 4.0, 6.0]  # newest inside the radius, in order
+    assert [t.x[0, 0] for t in chosen] == [3.0, 4.0, 6.0]  # newest inside the radius, in order
     # a young model (one improving trial) learns from whatever there is, newest first
     young = model_trials([trial(4, 0.0)], [long_failure], state, 3)
-    assert [x[0, 0] for _, x in young] == [4.0, 5.0]
+    assert [t.x[0, 0] for t in young] == [4.0, 5.0]
 
 
 def test_step_norm_is_in_units_of_the_probe_and_a_silent_probe_is_rejected():

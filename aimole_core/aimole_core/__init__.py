@@ -7,13 +7,18 @@ Public API::
     u = learner.next_input()
     learner.observe(u_applied, x_measured)
 
-Building blocks for benchmarks: :func:`autonomous_weights`, :func:`norm_optimal_step`,
+Step rules (``mode=``): :class:`PredictiveRule` (default), :class:`TrustRegionRule`,
+:class:`PaperRule`, or any :class:`StepRule` of the caller's. Building blocks for benchmarks: :func:`autonomous_weights`, :func:`norm_optimal_step`,
 :class:`GaussianProcess`, :class:`GPDynamicsModel`, :func:`rollout_with_jacobian`.
 """
 
 from .dynamics_model import GPDynamicsModel
 from .gaussian_process import GaussianProcess, Hyperparameters
-from .learner import AIMOLE, MODES, LearningResult, UpdateReport, learn, learning_update
+from .learner import AIMOLE, MODES, RULES, LearningResult, learn, learning_update, resolve_rule
+from .paper_rule import PaperRule
+from .predictive_step import PredictiveReport, PredictiveRule
+from .step_rule import LearningProblem, Proposal, StepRule, Trial, UpdateReport
+from .trust_region import TrustRegionReport, TrustRegionRule
 from .norm_optimal import autonomous_weights, norm_optimal_deltas, norm_optimal_step
 from .rollout import lifted_jacobian, rollout, rollout_with_jacobian
 
@@ -22,8 +27,18 @@ __all__ = [
     "GPDynamicsModel",
     "GaussianProcess",
     "Hyperparameters",
+    "LearningProblem",
     "LearningResult",
     "MODES",
+    "PaperRule",
+    "PredictiveReport",
+    "PredictiveRule",
+    "Proposal",
+    "RULES",
+    "StepRule",
+    "Trial",
+    "TrustRegionReport",
+    "TrustRegionRule",
     "UpdateReport",
     "autonomous_weights",
     "learn",
@@ -31,6 +46,7 @@ __all__ = [
     "lifted_jacobian",
     "norm_optimal_deltas",
     "norm_optimal_step",
+    "resolve_rule",
     "rollout",
     "rollout_with_jacobian",
 ]

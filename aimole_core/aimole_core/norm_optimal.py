@@ -106,6 +106,32 @@ def autonomous_weights(
     return w_bar, s_bar
 
 
+def autonomous_weights_or_ones(p: np.ndarray, num_outputs: int, num_inputs: int,
+                               every_output: bool = False) -> Tuple[np.ndarray, np.ndarray]:
+    """The autonomous weights of a finite ``P``, or ones where it gives no finite scale.
+
+    Parameters
+    ----------
+    p : ndarray, shape (O N, R N)
+    num_outputs, num_inputs : int
+        ``O`` and ``R``.
+    every_output : bool
+        Also fall back to ones when an output gets weight 0 (no input affects it): a rule
+        whose cost must see every output sets it.
+
+    Returns
+    -------
+    w_bar : ndarray, shape (O,)
+    s_bar : ndarray, shape (R,)
+    """
+    with np.errstate(all="ignore"):
+        w_bar, s_bar = autonomous_weights(p, num_outputs, num_inputs)
+    usable = np.all(np.isfinite(w_bar)) and np.all(np.isfinite(s_bar)) and np.all(s_bar > 0.0)
+    if not usable or (every_output and not np.all(w_bar > 0.0)):
+        return np.ones(num_outputs), np.ones(num_inputs)
+    return w_bar, s_bar
+
+
 def damped_least_squares(
     matvec, rmatvec, b: np.ndarray, size: int, dampings: Sequence[float], tol: float = 1e-12
 ) -> np.ndarray:

@@ -30,13 +30,16 @@ None of these constants depends on the plant.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, replace
-from typing import List, Optional, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .norm_optimal import norm_optimal_deltas
-from .rollout import SteppableModel, anchored_rollout, lifted_jacobian
+from .dynamics_model import GPDynamicsModel
+from .norm_optimal import autonomous_weights_or_ones, norm_optimal_deltas
+from .rollout import SteppableModel, anchored_rollout, lifted_jacobian, measured_linearisation
+from .step_rule import HISTORY_LENGTH, LearningProblem, Proposal, StepRule, Trial, UpdateReport
 
 #: Levenberg-Marquardt iterations on the model per trial.
 SOLVER_ITERATIONS = 12
@@ -46,8 +49,6 @@ DAMPING_RANGE = (1e-9, 1e9)
 #: Trust-region ratio thresholds and factors (Nocedal & Wright, Algorithm 4.1).
 SHRINK_BELOW, GROW_ABOVE = 0.25, 0.75
 SHRINK_FACTOR, GROW_FACTOR = 0.25, 2.0
-#: One trial: its number, applied input and measured states.
-Trial = Tuple[int, np.ndarray, np.ndarray]
 #: A step counts as "at the radius" above this share of it.
 AT_RADIUS = 0.9
 
@@ -139,7 +140,7 @@ def after_trial(
     return state, float(rho)
 
 
-def model_trials(improving: List[Trial], others: List[Trial], state: TrustState,
+def model_trials(improving: Sequence[Trial], others: Sequence[Trial], state: TrustState,
                  history: int) -> List[Trial]:
     """The trials the model learns from.
 
@@ -153,8 +154,8 @@ def model_trials(improving: List[Trial], others: List[Trial], state: TrustState,
 
     Parameters
     ----------
-    improving, others : list of (index, u, x)
-        Trial number and data, both oldest first.
+    improving, others : sequence of Trial
+        Both oldest first.
     state : TrustState
         Anchor and radius after the last trial.
     history : int
@@ -162,16 +163,16 @@ def model_trials(improving: List[Trial], others: List[Trial], state: TrustState,
 
     Returns
     -------
-    list of (u, x)
+    list of Trial
         Oldest first.
     """
     inside = [t for t in others
-              if step_norm(t[1] - state.anchor_input, state.input_scale) <= state.radius]
-    chosen = sorted(improving + inside, key=lambda t: t[0])[-history:]
+              if step_norm(t.u - state.anchor_input, state.input_scale) <= state.radius]
+    chosen = sorted([*improving, *inside], key=lambda t: t.index)[-history:]
     if len(chosen) < history:
-        rest = [t for t in others if all(t[0] != c[0] for c in chosen)]
-        chosen = sorted(chosen + rest[-(history - len(chosen)):], key=lambda t: t[0])
-    return [(u, x) for _, u, x in chosen]
+        rest = [t for t in others if all(t.index != c.index for c in chosen)]
+        chosen = sorted(chosen + rest[-(history - len(chosen)):], key=lambda t: t.index)
+    return chosen
 
 
 def predictive_delta(
@@ -257,3 +258,100 @@ def predictive_delta(
             output = output + (p @ delta.reshape(-1)).reshape(output.shape)
             cost = weighted_cost(reference, output, w_bar)
     return delta, cost, damping, output
+
+
+@dataclass
+class PredictiveReport(UpdateReport):
+    """:class:`.UpdateReport` of the predictive rule.
+
+    Attributes
+    ----------
+    trust_radius : float
+        The radius the step was limited to (unit: the last probe's RMS per input).
+    ratio : float
+        Measured over predicted improvement of the trial just judged (``nan`` after probing).
+    anchor : int
+        0-based index of the trial the step starts from (the best so far).
+    linear_only : bool
+        True if the step was computed with the model's linear part alone (the GP model's step
+        would not have shown above the measurement noise).
+    """
+
+    trust_radius: float = 0.0
+    ratio: float = float("nan")
+    anchor: int = 0
+    linear_only: bool = False
+
+
+class PredictiveRule(StepRule):
+    """The next input minimises the model's predicted error within a trust region over trials
+    (see the module notes)."""
+
+    name = "predictive"
+    linear_mean = True
+
+    def __init__(self) -> None:
+        self.state: Optional[TrustState] = None
+        # trials that improved on their anchor (the probes included) and the others
+        self.improving: List[Trial] = []
+        self.others: List[Trial] = []
+        self.ratio = float("nan")
+
+    def start(self, problem: LearningProblem, trials: Sequence[Trial]) -> None:
+        last = trials[-1]
+        self.state = initial_state(last.index, last.u, last.x)
+        self.improving = list(trials[-HISTORY_LENGTH:])
+        self.others = []
+        self.ratio = float("nan")
+
+    def judge(self, problem: LearningProblem, trial: Trial) -> None:
+        self.state, self.ratio = after_trial(self.state, trial.index, trial.u, trial.x,
+                                             problem.reference, problem.output_matrix)
+        if self.state.anchor == trial.index:
+            self.improving = (self.improving + [trial])[-HISTORY_LENGTH:]
+        else:
+            self.others = (self.others + [trial])[-HISTORY_LENGTH:]
+
+    def training_trials(self, problem: LearningProblem, trials: Sequence[Trial]) -> List[Trial]:
+        return model_trials(self.improving, self.others, self.state, HISTORY_LENGTH)
+
+    def propose(self, problem: LearningProblem, model: GPDynamicsModel,
+                trials: Sequence[Trial]) -> Proposal:
+        state = self.state
+        num_outputs, num_inputs = problem.output_matrix.shape[0], state.anchor_input.shape[1]
+        seconds: Dict[str, float] = {}
+        # The stable linear part judges whether a step is measurable: its effect on the output
+        # must exceed the measurement noise somewhere. The GP model can be degenerate along the
+        # anchor (seen on 6 s trials: the residual GPs' roll-out grows by 1e8-1e140 over 600
+        # samples), and then every real step looks ruinous to it and it returns none or one of
+        # norm 1e-11-1e-4: the trial would repeat the anchor and teach the model nothing. The
+        # linear part alone then still gives a direction.
+        linear = model.linear_only()
+        start = time.perf_counter()
+        p_model, p_linear = (measured_linearisation(m, state.anchor_states, state.anchor_input,
+                                                    problem.output_matrix) for m in (model, linear))
+        seconds["rollout"] = time.perf_counter() - start
+        noise = (np.zeros(num_outputs) if problem.noise_std is None
+                 else np.asarray(problem.noise_std, dtype=float))
+        for attempt, p in ((model, p_model), (linear, p_linear)):
+            start = time.perf_counter()
+            w_bar, s_bar = autonomous_weights_or_ones(np.where(np.isfinite(p), p, 0.0),
+                                                      num_outputs, num_inputs, every_output=True)
+            seconds["weights"] = seconds.get("weights", 0.0) + time.perf_counter() - start
+            start = time.perf_counter()
+            delta, predicted_cost, damping, predicted_next = predictive_delta(
+                attempt, state, problem.reference, problem.output_matrix, w_bar, s_bar,
+                problem.input_limits)
+            seconds["step"] = seconds.get("step", 0.0) + time.perf_counter() - start
+            change = (p_linear @ delta.reshape(-1)).reshape(-1, num_outputs)
+            if np.any(np.sqrt(np.mean(change**2, axis=0)) > noise):
+                break
+        # the solver's iterates are projected into the limits; this guards rounding
+        u_next = problem.clip(state.anchor_input + delta)
+        self.state = replace(state, output_weights=w_bar, predicted_cost=predicted_cost,
+                             step_length=step_norm(delta, state.input_scale))
+        report = PredictiveReport(damping, problem.at_limits(u_next), seconds,
+                                  problem.output_of(state.anchor_states), predicted_next,
+                                  trust_radius=state.radius, ratio=self.ratio,
+                                  anchor=state.anchor, linear_only=attempt is linear)
+        return Proposal(u_next, report, None if attempt is model else attempt)

@@ -49,8 +49,12 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from .dynamics_model import GPDynamicsModel
 from .norm_optimal import norm_optimal_deltas
-from .rollout import SteppableModel, anchored_rollout, output_variance, sampled_latent_variance
+from .paper_rule import PaperRule
+from .rollout import (SteppableModel, anchored_rollout, measured_linearisation, output_variance,
+                      rollout_with_jacobian, sampled_latent_variance)
+from .step_rule import LearningProblem, Trial, UpdateReport
 
 #: Candidate dampings: decades from 1e-6 to 1e1 (1 = paper step included).
 DAMPINGS = 10.0 ** np.arange(-6.0, 1.01, 1.0)
@@ -191,3 +195,40 @@ def trust_region_damping(
         best = DAMPINGS.size + MAX_HALVINGS - 1  # the shortest step: new data next to the trial
         costs = np.full_like(costs, np.inf)
     return float(dampings[best]), float(scales[best]), candidates[best], costs
+
+
+@dataclass
+class TrustRegionReport(UpdateReport):
+    """:class:`.UpdateReport` of the trust-region rule.
+
+    Attributes
+    ----------
+    step_scale : float
+        Shortening of the damped step (1, or ``2^-k`` when no damping's predicted trajectory
+        stays where the GPs have data).
+    """
+
+    step_scale: float = 1.0
+
+
+class TrustRegionRule(PaperRule):
+    """One damped norm-optimal step whose ``lambda`` the GP's expected next-trial error picks,
+    among the steps that stay where the GPs have data (see the module notes)."""
+
+    name = "trust_region"
+
+    def linearise(self, problem: LearningProblem, model: GPDynamicsModel,
+                  trial: Trial) -> Tuple[np.ndarray, np.ndarray]:
+        """``(y_hat, P)`` with ``P`` the GP linearised at the measured states."""
+        y_hat, _ = rollout_with_jacobian(model, trial.x[0], trial.u, problem.output_matrix)
+        return y_hat, measured_linearisation(model, trial.x, trial.u, problem.output_matrix)
+
+    def choose_step(self, problem: LearningProblem, model: GPDynamicsModel, trial: Trial,
+                    p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray):
+        context = TrialContext(model, trial.x, trial.u, problem.output_of(trial.x),
+                               problem.reference, problem.output_matrix, problem.input_limits)
+        damping, scale, delta, _ = trust_region_damping(context, p, w_bar, s_bar)
+        return damping, scale, delta, {"step_scale": scale}
+
+    def make_report(self, damping, constrained, seconds, y_hat, extra) -> TrustRegionReport:
+        return TrustRegionReport(damping, constrained, seconds, y_hat, **extra)
