@@ -228,3 +228,56 @@ def test_predictive_mode_replay_reproduces_every_input():
         np.testing.assert_allclose(replay.next_input(), u, rtol=0, atol=1e-12)
         replay.observe(u, x)
     assert replay.last_report.anchor is not None and replay.last_report.trust_radius > 0
+
+
+class _WrongLinearModel:
+    """A linear model with half the plant's input gain (``step`` as GPDynamicsModel's)."""
+
+    num_states = 4
+
+    def __init__(self, plant):
+        self.a, self.b = plant.a, 0.5 * plant.b
+
+    def step(self, x, u):
+        count = x.shape[0]
+        nxt = x @ self.a.T + u @ self.b.T
+        return (nxt, np.broadcast_to(self.a, (count, 4, 4)).copy(),
+                np.broadcast_to(self.b, (count, 4, 2)).copy())
+
+
+def test_the_secant_correction_makes_a_wrong_model_exact_along_the_measured_steps():
+    from aimole_core.predictive_step import secant_correction
+    from aimole_core.rollout import anchored_rollout
+
+    plant = LinearPlant()
+    model = _WrongLinearModel(plant)
+    rng = np.random.default_rng(2)
+    u_anchor = 0.3 * rng.standard_normal((20, 2))
+    x_anchor = plant.run_trial(u_anchor)
+    steps = []
+    for _ in range(2):
+        u = u_anchor + 0.2 * rng.standard_normal((20, 2))
+        steps.append((u_anchor, x_anchor, u, plant.run_trial(u)))
+    k = secant_correction(model, steps, plant.c)
+    assert k.shape == (40, 40)
+    for u_a, x_a, u, x in steps:
+        states, _, _ = anchored_rollout(model, x_a, u_a, (u - u_a)[None])
+        uncorrected = states[0, 1:] @ plant.c.T
+        corrected = uncorrected + (k @ (u - u_a).reshape(-1)).reshape(-1, 2)
+        measured = x[1:] @ plant.c.T
+        assert np.abs(uncorrected - measured).max() > 1e-3  # the model alone is wrong
+        np.testing.assert_allclose(corrected, measured, atol=1e-10)
+    # the model is linear, so the truth is linear too: the correction is the true lifted
+    # error restricted to the stepped directions, and a new step in their span is exact
+    new = u_anchor + 0.5 * (steps[0][2] - u_anchor) - 0.25 * (steps[1][2] - u_anchor)
+    states, _, _ = anchored_rollout(model, x_anchor, u_anchor, (new - u_anchor)[None])
+    predicted = states[0, 1:] @ plant.c.T + (k @ (new - u_anchor).reshape(-1)).reshape(-1, 2)
+    np.testing.assert_allclose(predicted, plant.run_trial(new)[1:] @ plant.c.T, atol=1e-10)
+
+
+def test_the_secant_rule_learns_a_linear_mimo_plant():
+    plant = LinearPlant()
+    reference = smooth_reference(50, [0.3, -0.2], plant.c @ plant.x0)
+    result = learn(plant, reference, plant.c, 0.05, trials=10, mode="predictive_secant")
+    assert result.mode == "predictive_secant"
+    assert result.normalized_errors[-1] < 1e-4, result.normalized_errors

@@ -16,7 +16,7 @@ from .dynamics_model import GPDynamicsModel
 from .gaussian_process import GaussianProcess, Hyperparameters
 from .learner import AIMOLE, MODES, RULES, LearningResult, learn, learning_update, resolve_rule
 from .paper_rule import PaperRule
-from .predictive_step import PredictiveReport, PredictiveRule
+from .predictive_step import PredictiveReport, PredictiveRule, SecantPredictiveRule
 from .step_rule import LearningProblem, Proposal, StepRule, Trial, UpdateReport
 from .trust_region import TrustRegionReport, TrustRegionRule
 from .norm_optimal import autonomous_weights, norm_optimal_deltas, norm_optimal_step
@@ -35,6 +35,7 @@ __all__ = [
     "PredictiveRule",
     "Proposal",
     "RULES",
+    "SecantPredictiveRule",
     "StepRule",
     "Trial",
     "TrustRegionReport",
