@@ -3,7 +3,7 @@
 ``aimole_core.AIMOLE`` learns on ``sim_scara.ScaraArm`` offline, and every message the nodes
 would exchange (learner configuration, reference, input trajectories, torque commands and joint
 states, trial results, progress) is built with :mod:`aimole_ros.conversions` and written with
-:class:`aimole_ros.bag_writer.BagWriter` in the order the nodes send them. The bag is therefore
+:class:`aimole_ros.bag.BagWriter` in the order the nodes send them. The bag is therefore
 a real learning record whose inputs a correct offline re-run must reproduce.
 """
 
@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from sim_scara import JOINT_NAMES, ScaraArm, ScaraParams, reference_motions
 
 from aimole_ros import conversions, topics
-from aimole_ros.bag_writer import BagWriter
+from aimole_ros.bag import BagWriter
 from aimole_ros.task_space import TipErrorMeter
 
 SAMPLE_TIME = 0.025
@@ -42,9 +42,7 @@ def write_learning_bag(bag_dir: Path, references=("reach_and_inject",), trials: 
     errors: dict[str, list[float]] = {}
     clock = [START_NS]
 
-    with BagWriter(bag_dir) as bag:
-        for topic, (msg_type, qos) in topics.EXPERIMENT_TOPICS.items():
-            bag.add_topic(topic, msg_type, qos)
+    with BagWriter(bag_dir, topics.EXPERIMENT_TOPICS) as bag:
 
         def send(topic, message):
             bag.write(topic, message, log_time_ns=clock[0])
@@ -76,6 +74,7 @@ def write_learning_bag(bag_dir: Path, references=("reach_and_inject",), trials: 
                 result_msg = conversions.trial_result_to_msg(conversions.TrialData(
                     trial, name, SAMPLE_TIME, joints, inputs, state_names, states))
                 send(topics.TRIAL_RESULT, result_msg)
+                bag.split()  # one file per trial, as the recorder writes it
                 received = conversions.trial_result_from_msg(result_msg, joints, state_names)
                 started = time.perf_counter()
                 learner.observe(np.array(received.inputs), np.array(received.states))

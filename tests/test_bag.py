@@ -1,8 +1,8 @@
-"""Bags: rosbag2 layout, two independent readers, crash safety of the recorder.
+"""Bags: rosbag2 layout, two readers, splitting, crash safety of the recorder.
 
-The independent readers are ``rosbags`` (pure-Python rosbag2 reader with its own CDR decoder
-and ``.msg`` parser) and ``mcap-ros2-support`` (Foxglove's decoder of ``ros2msg``/``cdr``
-MCAP); neither shares code with this project's writer.
+The bag is written with ``rosbags``; ``mcap-ros2-support`` (Foxglove's decoder of
+``ros2msg``/``cdr`` MCAP) is the independent reader, and every value is compared with the rclpy
+message it came from.
 """
 
 from __future__ import annotations
@@ -30,10 +30,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from aimole_ros import conversions, topics  # noqa: E402
-from aimole_ros.bag_reader import Bag  # noqa: E402
-from aimole_ros.bag_writer import BagWriter  # noqa: E402
-from aimole_ros.cdr_length import cdr_length  # noqa: E402
-from aimole_ros.message_definitions import full_message_definition  # noqa: E402
+from aimole_ros.bag import Bag, BagWriter, cdr_bytes, typestore  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 JOINTS = ("joint1", "joint2")
@@ -75,11 +72,27 @@ def _experiment_messages(trials: int = 2) -> list[tuple[str, object]]:
 
 
 def _write_bag(bag_dir: Path, messages) -> None:
-    with BagWriter(bag_dir) as bag:
-        for topic, (msg_type, qos) in topics.EXPERIMENT_TOPICS.items():
-            bag.add_topic(topic, msg_type, qos)
+    with BagWriter(bag_dir, topics.EXPERIMENT_TOPICS) as bag:
         for i, (topic, message) in enumerate(messages):
             bag.write(topic, message, log_time_ns=1_700_000_000_000_000_000 + 1_000_000 * i)
+
+
+def _listed_files(bag_dir: Path) -> list[Path]:
+    info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return [bag_dir / name for name in info["relative_file_paths"]]
+
+
+def _mcap_decoded(bag_dir: Path) -> list[tuple[str, object]]:
+    """(topic, message) of every listed file, decoded by mcap-ros2-support with CRC checks."""
+    decoded = []
+    for path in _listed_files(bag_dir):
+        with open(path, "rb") as stream:
+            reader = mcap_reader.make_reader(
+                stream, validate_crcs=True,
+                decoder_factories=[mcap_ros2_decoder.DecoderFactory()])
+            decoded += [(channel.topic, message)
+                        for _, channel, _, message in reader.iter_decoded_messages()]
+    return decoded
 
 
 def _counts(messages) -> dict[str, int]:
@@ -138,27 +151,28 @@ def test_rosbag2_layout_and_metadata(written_bag):
         assert summary.statistics.message_count == len(messages)
         for schema in summary.schemas.values():
             assert schema.encoding == "ros2msg"
-            assert schema.data.decode() == full_message_definition(schema.name)
         for channel in summary.channels.values():
             assert channel.message_encoding == "cdr"
             assert yaml.safe_load(channel.metadata["offered_qos_profiles"])[0]["reliability"] == (
                 "reliable")
-        assert [m.name for m in reader.iter_metadata()] == ["rosbag2", "rosbag2"]
 
 
-def test_schema_holds_every_nested_definition(written_bag):
-    """The schema lists exactly the nested types rosbags' own type store finds for the type."""
-    typestore = rosbags_typesys.get_typestore(rosbags_typesys.Stores.ROS2_JAZZY)
-    for msg_type in ("sensor_msgs/msg/JointState", "trajectory_msgs/msg/JointTrajectory",
-                     "std_msgs/msg/Float64MultiArray"):
-        ours = full_message_definition(msg_type)
-        theirs, _ = typestore.generate_msgdef(msg_type, ros_version=2)
-        sections = lambda text: {line.split()[1].replace("/msg/", "/") for line in
-                                 text.splitlines() if line.startswith("MSG: ")}
-        assert sections(ours) == sections(theirs) and sections(ours)
-    text = full_message_definition("aimole_msgs/msg/TrialResult")
-    assert "MSG: std_msgs/msg/Header" in text and "MSG: builtin_interfaces/msg/Time" in text
-    assert "bool aborted" in text  # the installed .msg text, comments and all
+def test_custom_schemas_come_from_the_installed_msg_files(written_bag):
+    """The aimole_msgs schemas carry every field of the installed .msg and its nested types."""
+    from ament_index_python.packages import get_package_share_directory
+
+    bag_dir, _ = written_bag
+    with open(bag_dir / "experiment_0.mcap", "rb") as stream:
+        schemas = {s.name: s.data.decode() for s in
+                   mcap_reader.make_reader(stream).get_summary().schemas.values()}
+    share = Path(get_package_share_directory("aimole_msgs")) / "msg"
+    for name in ("InputTrajectory", "TrialResult", "LearningProgress"):
+        text = schemas[f"aimole_msgs/msg/{name}"]
+        assert "MSG: std_msgs/Header" in text and "MSG: builtin_interfaces/Time" in text
+        for line in (share / f"{name}.msg").read_text().splitlines():
+            field = line.split("#")[0].split()
+            if len(field) >= 2 and "=" not in line.split("#")[0]:
+                assert f"{field[0].split('/')[-1]} {field[1]}" in text, (name, field)
 
 
 def test_rosbags_opens_and_decodes_every_message(written_bag):
@@ -186,65 +200,60 @@ def test_rosbags_opens_and_decodes_every_message(written_bag):
 def test_mcap_ros2_support_decodes_every_message(written_bag):
     """mcap-ros2-support decodes every message from the bag's own schemas to the same values."""
     bag_dir, messages = written_bag
-    with open(bag_dir / "experiment_0.mcap", "rb") as stream:
-        reader = mcap_reader.make_reader(
-            stream, validate_crcs=True, decoder_factories=[mcap_ros2_decoder.DecoderFactory()])
-        decoded = [(channel.topic, message)
-                   for _, channel, _, message in reader.iter_decoded_messages()]
+    decoded = _mcap_decoded(bag_dir)
     assert len(decoded) == len(messages)
     for (topic, ours), (their_topic, theirs) in zip(messages, decoded):
         assert topic == their_topic
         _fields_equal(ours, theirs)
 
 
-def test_payload_length_matches_an_independent_cdr_encoder():
-    """Payloads are exactly as long as rosbags' CDR encoding (rclpy over-reports some)."""
-    typestore = rosbags_typesys.get_typestore(rosbags_typesys.Stores.ROS2_JAZZY)
-    probes = [JointState(), Float64MultiArray(), JointState(name=["a"], position=[1.0])]
-    for _, message in _experiment_messages(trials=1)[:6] + [(None, p) for p in probes]:
-        module, name = type(message).__module__.split(".")[0], type(message).__name__
-        msg_type = f"{module}/msg/{name}"
-        if msg_type not in typestore.fielddefs:
-            continue  # aimole_msgs are not in rosbags' built-in store; covered via the bag above
-        from rclpy.serialization import serialize_message
-        theirs = typestore.deserialize_cdr(serialize_message(message)[:cdr_length(message)],
-                                           msg_type)
-        assert len(typestore.serialize_cdr(theirs, msg_type)) == cdr_length(message)
+def test_payloads_are_rclpy_bytes_as_long_as_an_independent_encoding(written_bag):
+    """Each payload decodes in rclpy to the message written and is exactly as long as rosbags'
+    own encoding of it (rclpy's buffer can be longer than its encoding)."""
+    from rclpy.serialization import deserialize_message
+
+    bag_dir, messages = written_bag
+    store = typestore()
+    raws = list(Bag(bag_dir).raw_messages())
+    assert len(raws) == len(messages)
+    for raw, (_, message) in zip(raws, messages):
+        assert deserialize_message(raw.data, type(message)) == message
+        decoded = store.deserialize_cdr(raw.data, raw.msg_type)
+        assert len(store.serialize_cdr(decoded, raw.msg_type)) == len(raw.data)
+    assert len(cdr_bytes(JointState(), "sensor_msgs/msg/JointState")) == len(
+        store.serialize_cdr(store.types["sensor_msgs/msg/JointState"](
+            header=store.types["std_msgs/msg/Header"](
+                stamp=store.types["builtin_interfaces/msg/Time"](sec=0, nanosec=0), frame_id=""),
+            name=[], position=np.zeros(0), velocity=np.zeros(0), effort=np.zeros(0)),
+            "sensor_msgs/msg/JointState"))
 
 
-def test_checkpoint_leaves_a_complete_bag_and_reader_tolerates_a_cut_file(tmp_path):
-    """A copy taken between checkpoints is a complete bag with exactly the checkpointed messages;
-    a file cut short (no summary, half a chunk) still yields every whole chunk to our reader."""
+def test_a_killed_writer_leaves_every_closed_split(tmp_path):
+    """A copy taken while a split is open lists only the closed files; both readers read them
+    completely, with exactly the messages written before the last split."""
     messages = _experiment_messages(trials=3)
-    first_result = [i for i, (t, _) in enumerate(messages) if t == topics.TRIAL_RESULT][0]
-    bag = BagWriter(tmp_path / "live")
-    for topic, (msg_type, qos) in topics.EXPERIMENT_TOPICS.items():
-        bag.add_topic(topic, msg_type, qos)
-    for i, (topic, message) in enumerate(messages):
+    results = [i for i, (t, _) in enumerate(messages) if t == topics.TRIAL_RESULT]
+    bag = BagWriter(tmp_path / "live", topics.EXPERIMENT_TOPICS)
+    for i, (topic, message) in enumerate(messages[: results[1] + 3]):
         bag.write(topic, message, log_time_ns=1000 + i)
-        if i == first_result:
-            bag.checkpoint()
+        if topic == topics.TRIAL_RESULT:
+            bag.split()
+    assert bag.pending_messages == 2
     shutil.copytree(tmp_path / "live", tmp_path / "snapshot")  # as if killed right now
     bag.close()
 
-    with rosbags_rosbag2.Reader(tmp_path / "snapshot") as reader:
-        counts = {c.topic: c.msgcount for c in reader.connections}
-    assert counts == _counts(messages[: first_result + 1])
-    snapshot = Bag(tmp_path / "snapshot")
-    assert snapshot.complete and snapshot.message_count == first_result + 1
-    info = yaml.safe_load((tmp_path / "snapshot" / "metadata.yaml").read_text())
-    assert info["rosbag2_bagfile_information"]["message_count"] == first_result + 1
-
-    mcap_file = tmp_path / "live" / "live_0.mcap"
-    data = mcap_file.read_bytes()
-    with open(mcap_file, "rb") as stream:
-        chunk_indexes = mcap_reader.make_reader(stream).get_summary().chunk_indexes
-    last = max(chunk_indexes, key=lambda c: c.chunk_start_offset)
-    mcap_file.write_bytes(data[: last.chunk_start_offset + last.chunk_length // 2])
-    cut = Bag(tmp_path / "live")
-    assert not cut.complete
-    assert cut.message_count == first_result + 1
-    assert [r.topic for r in cut.raw_messages()] == [t for t, _ in messages[: first_result + 1]]
+    snapshot = tmp_path / "snapshot"
+    assert [p.name for p in _listed_files(snapshot)] == ["live_0.mcap", "live_1.mcap"]
+    kept = messages[: results[1] + 1]
+    with rosbags_rosbag2.Reader(snapshot) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections} == _counts(kept)
+    assert [r.topic for r in Bag(snapshot).raw_messages()] == [t for t, _ in kept]
+    decoded = _mcap_decoded(snapshot)
+    assert [t for t, _ in decoded] == [t for t, _ in kept]
+    for (_, ours), (_, theirs) in zip(kept, decoded):
+        _fields_equal(ours, theirs)
+    assert [p.name for p in _listed_files(tmp_path / "live")][-1] == "live_2.mcap"
+    assert Bag(tmp_path / "live").message_count == results[1] + 3
 
 
 # -- the recorder process -------------------------------------------------------------------
@@ -311,7 +320,7 @@ def _run_trials(node, bag_dir: Path, recorder, trials: int, samples: int) -> lis
 def _start_recorder(bag_dir: Path) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "aimole_ros.recorder_node", "--ros-args",
-         "-p", f"bag_dir:={bag_dir}", "-p", "flush_period:=0.1"],
+         "-p", f"bag_dir:={bag_dir}", "-p", "split_period:=0.1"],
         env=_subprocess_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -332,7 +341,6 @@ def test_recorder_killed_with_sigkill_leaves_every_completed_trial(tmp_path, ros
     assert recorder.returncode == -signal.SIGKILL
 
     bag = Bag(bag_dir)
-    assert bag.complete
     recorded = bag.decoded(topics.TRIAL_RESULT)
     assert [r.trial_index for r in recorded] == [r.trial_index for r in results]
     positions = [m.position[0] for m in bag.decoded(topics.JOINT_STATES)]
@@ -341,12 +349,8 @@ def test_recorder_killed_with_sigkill_leaves_every_completed_trial(tmp_path, ros
     with rosbags_rosbag2.Reader(bag_dir) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         assert counts[topics.TRIAL_RESULT] == trials
-        # metadata.yaml is rewritten just after the MCAP file: at most one checkpoint behind.
-        assert trials * samples <= counts[topics.JOINT_STATES] <= len(positions)
-    with open(next(bag_dir.glob("*.mcap")), "rb") as stream:
-        reader = mcap_reader.make_reader(
-            stream, validate_crcs=True, decoder_factories=[mcap_ros2_decoder.DecoderFactory()])
-        assert sum(1 for _ in reader.iter_decoded_messages()) == len(positions) + trials
+        assert counts[topics.JOINT_STATES] == len(positions)
+    assert len(_mcap_decoded(bag_dir)) == len(positions) + trials
 
 
 def test_recorder_closes_cleanly_on_sigterm(tmp_path, ros_publisher):
@@ -363,4 +367,4 @@ def test_recorder_closes_cleanly_on_sigterm(tmp_path, ros_publisher):
     counts = _metadata_counts(bag_dir)
     assert counts[topics.JOINT_STATES] == trials * samples
     assert counts[topics.TRIAL_RESULT] == trials
-    assert Bag(bag_dir).complete
+    assert len(_mcap_decoded(bag_dir)) == trials * samples + trials

@@ -23,9 +23,8 @@ from aimole_msgs.msg import LearningProgress  # noqa: E402
 from offline_learning_bag import write_learning_bag  # noqa: E402
 
 from aimole_ros import cli, topics  # noqa: E402
-from aimole_ros.bag_reader import Bag  # noqa: E402
-from aimole_ros.bag_writer import BagWriter  # noqa: E402
-from aimole_ros.message_definitions import message_class  # noqa: E402
+from aimole_ros.bag import (Bag, BagWriter, message_class, qos_from_rosbags,  # noqa: E402
+                            qos_to_rosbags, typestore)
 from aimole_ros.recorded_experiment import RecordedExperiment  # noqa: E402
 from aimole_ros.replay import DEFAULT_TOLERANCE, verify_experiment  # noqa: E402
 from aimole_ros.report import PLOT_FILES  # noqa: E402
@@ -56,12 +55,13 @@ def _copy_bag(source: Path, target: Path, edit) -> None:
     """Rewrite a bag message by message; ``edit(topic, message)`` may change a message in
     place and returns False to end the copy after it."""
     bag = Bag(source)
-    with BagWriter(target) as out:
-        for name, info in bag.topics.items():
-            out.add_topic(name, info.msg_type, info.offered_qos_profiles)
+    recorded = {name: (info.msg_type, qos_from_rosbags(info.offered_qos_profiles[0]))
+                for name, info in bag.topics.items()}
+    with BagWriter(target, recorded) as out:
         for raw, message in bag.messages():
             keep_going = edit(raw.topic, message)
-            out.write(raw.topic, message, raw.log_time_ns, raw.publish_time_ns)
+            out.write(raw.topic, typestore().serialize_cdr(message, raw.msg_type),
+                      raw.log_time_ns)
             if keep_going is False:
                 break
 
@@ -100,6 +100,7 @@ def test_verify_passes_on_the_genuine_bag_and_fails_on_a_tampered_one(learning_b
     def tamper(topic, message):
         # Alter one sample of the first model-based input; end the copy there (cheaper re-run).
         if topic == topics.INPUT_TRAJECTORY and message.trial_index == 1:
+            message.data = message.data.copy()  # decoded arrays are views of the bag's bytes
             message.data[7] += TAMPER
             return False
         return True
@@ -119,9 +120,9 @@ def test_publish_emits_every_message_on_loopback_at_the_recorded_pace(tmp_path):
 
     bag_dir, gap_ns, rate, count = tmp_path / "paced", 200_000_000, 2.0, 6
     qos = topics.EXPERIMENT_TOPICS[topics.LEARNER_CONFIG][1]
-    with BagWriter(bag_dir) as bag:
-        bag.add_topic("/replay_test/chatter", "std_msgs/msg/String", topics.RESULT_QOS)
-        bag.add_topic(topics.LEARNER_CONFIG, "std_msgs/msg/String", qos)
+    bag_topics = {"/replay_test/chatter": ("std_msgs/msg/String", topics.RESULT_QOS),
+                  topics.LEARNER_CONFIG: ("std_msgs/msg/String", qos)}
+    with BagWriter(bag_dir, bag_topics) as bag:
         for i in range(count):
             bag.write("/replay_test/chatter", String(data=f"message {i}"), 10**18 + i * gap_ns)
         bag.write(topics.LEARNER_CONFIG, String(data="{}"), 10**18 + count * gap_ns)
@@ -176,11 +177,8 @@ def test_replay_refuses_what_is_not_a_bag(tmp_path, capsys):
 
 def test_publish_uses_the_recorded_qos():
     """Playback QoS: the profile in the bag, back as rclpy policies (transient-local kept)."""
-    from aimole_ros.bag_writer import qos_profile_dict
-    from aimole_ros.replay import qos_from_profile
-
     for _, (_, offered) in topics.EXPERIMENT_TOPICS.items():
-        restored = qos_from_profile(qos_profile_dict(offered))
+        restored = qos_from_rosbags(qos_to_rosbags(offered))
         assert (restored.reliability, restored.durability, restored.history, restored.depth) == (
             offered.reliability, offered.durability, offered.history, offered.depth)
     assert message_class("std_msgs/msg/String").__name__ == "String"

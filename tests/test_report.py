@@ -18,7 +18,7 @@ pytest.importorskip("rclpy")
 matplotlib_image = pytest.importorskip("matplotlib.image")
 
 from aimole_ros import conversions, topics  # noqa: E402
-from aimole_ros.bag_writer import BagWriter  # noqa: E402
+from aimole_ros.bag import BagWriter  # noqa: E402
 from aimole_ros.recorded_experiment import RecordedExperiment  # noqa: E402
 from aimole_ros.report import (  # noqa: E402
     PLOT_FILES,
@@ -116,9 +116,7 @@ def test_figures_use_a_log_axis_and_forward_kinematics():
 def test_write_run_report_from_a_bag(tmp_path):
     """From a bag: summary.json (returned too), report.md with the table, four real PNGs."""
     bag_dir, run_dir = tmp_path / "bag", tmp_path / "run"
-    with BagWriter(bag_dir) as bag:
-        for topic, (msg_type, qos) in topics.EXPERIMENT_TOPICS.items():
-            bag.add_topic(topic, msg_type, qos)
+    with BagWriter(bag_dir, topics.EXPERIMENT_TOPICS) as bag:
         for i, (topic, message) in enumerate(_experiment_messages()):
             bag.write(topic, message, log_time_ns=10**18 + 10**6 * i)
     summary = write_run_report(bag_dir, run_dir)

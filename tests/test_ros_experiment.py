@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 from rosbags.highlevel import AnyReader
 
 from aimole_ros.experiment import experiment_environment
@@ -72,7 +73,10 @@ def test_short_experiment_learns_and_writes_the_run_folder(tmp_path):
 
     for name in ("summary.json", "report.md", "bag/metadata.yaml"):
         assert (run_dir / name).is_file(), name
-    assert len(list((run_dir / "bag").glob("*.mcap"))) == 1
+    listed = yaml.safe_load((run_dir / "bag" / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"]["relative_file_paths"]
+    assert sorted(p.name for p in (run_dir / "bag").glob("*.mcap")) == sorted(listed)
+    assert len(listed) >= len(REFERENCES) * TRIALS  # one closed file per trial at least
     assert len(list(run_dir.glob("*.png"))) >= 4
 
     summary = json.loads((run_dir / "summary.json").read_text())

@@ -283,9 +283,11 @@ def _read_bag(bag_dir):
     with AnyReader([bag_dir]) as reader:
         counts = {connection.topic: connection.msgcount for connection in reader.connections}
     decoded: dict[str, list] = {}
-    with open(next(bag_dir.glob("*.mcap")), "rb") as stream:
-        for _, channel, _, message in make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
-            decoded.setdefault(channel.topic, []).append(message)
+    for path in sorted(bag_dir.glob("*.mcap")):
+        with open(path, "rb") as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            for _, channel, _, message in reader.iter_decoded_messages():
+                decoded.setdefault(channel.topic, []).append(message)
     assert {topic: len(messages) for topic, messages in decoded.items()} == {
         topic: count for topic, count in counts.items() if count
     }

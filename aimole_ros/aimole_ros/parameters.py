@@ -1,33 +1,92 @@
-"""Reading ROS parameters whose value may be left unset (typed arrays with no default)."""
+"""Node parameters: declared with a ``ParameterDescriptor`` (text, range) and read in one place."""
 
 from __future__ import annotations
 
-from rclpy.exceptions import ParameterUninitializedException
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException, ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 
-def declare_optional_array(node: Node, name: str, kind: Parameter.Type) -> list:
-    """Declare an array parameter without a default and return its value (``[]`` if unset).
+@dataclass(frozen=True)
+class Param:
+    """One node parameter.
 
-    An unset array means "use the built-in choice" (e.g. no torque limit, every reference):
-    rclpy cannot infer the type of an empty default, so the parameter is declared by type.
+    Attributes
+    ----------
+    name : str
+        Parameter name.
+    default : object
+        Default value; ``None`` for an array that may stay unset (then ``kind`` gives its type).
+    description : str
+        What it is, with its unit (shown by ``ros2 param describe``).
+    low, high : float, optional
+        Allowed range of a numeric parameter (a ``FloatingPointRange`` or ``IntegerRange``).
+    kind : rclpy.parameter.Parameter.Type, optional
+        Type of a parameter without a default.
+    """
+
+    name: str
+    default: Any
+    description: str
+    low: float | None = None
+    high: float | None = None
+    kind: Parameter.Type | None = None
+
+    def descriptor(self) -> ParameterDescriptor:
+        """The descriptor declared with the parameter."""
+        descriptor = ParameterDescriptor(description=self.description)
+        if self.low is not None or self.high is not None:
+            low = -math.inf if self.low is None else self.low
+            high = math.inf if self.high is None else self.high
+            if isinstance(self.default, int) and not isinstance(self.default, bool):
+                descriptor.integer_range = [IntegerRange(
+                    from_value=int(max(low, -2**62)), to_value=int(min(high, 2**62)), step=1)]
+            else:
+                descriptor.floating_point_range = [FloatingPointRange(
+                    from_value=float(low), to_value=float(high), step=0.0)]
+        return descriptor
+
+
+def declare_parameters(node: Node, params: Sequence[Param]) -> dict[str, Any]:
+    """Declare every parameter of a node and return their values by name.
 
     Parameters
     ----------
     node : rclpy.node.Node
-    name : str
-        Parameter name.
-    kind : rclpy.parameter.Parameter.Type
-        E.g. ``Parameter.Type.DOUBLE_ARRAY`` or ``Parameter.Type.STRING_ARRAY``.
+        The node to declare them on.
+    params : sequence of Param
+        Its parameters.
+
+    Returns
+    -------
+    dict of str to object
+        Values; an unset array without a default is ``[]``.
+
+    Raises
+    ------
+    ValueError
+        If a value is outside its declared range.
     """
-    node.declare_parameter(name, kind)
-    try:
-        return list(node.get_parameter(name).value)
-    except ParameterUninitializedException:
-        return []
+    values: dict[str, Any] = {}
+    for param in params:
+        try:
+            node.declare_parameter(param.name, param.kind if param.default is None
+                                   else param.default, param.descriptor())
+        except InvalidParameterValueException as error:
+            raise ValueError(f"parameter {param.name}: {error}") from None
+        try:
+            values[param.name] = node.get_parameter(param.name).value
+        except ParameterUninitializedException:
+            values[param.name] = []
+    return values
 
 
-def declare_optional_floats(node: Node, name: str) -> list[float]:
-    """:func:`declare_optional_array` for a ``double[]`` parameter."""
-    return [float(v) for v in declare_optional_array(node, name, Parameter.Type.DOUBLE_ARRAY)]
+def optional_array(name: str, description: str, kind: Parameter.Type = Parameter.Type.DOUBLE_ARRAY
+                   ) -> Param:
+    """An array parameter that may stay unset: "use the built-in choice" (``[]``)."""
+    return Param(name, None, description, kind=kind)

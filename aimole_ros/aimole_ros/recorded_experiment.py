@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from aimole_ros import topics
-from aimole_ros.bag_reader import Bag
+from aimole_ros.bag import Bag
 from aimole_ros.conversions import (
     InputTrajectoryData,
     LearnerConfig,
@@ -94,7 +94,7 @@ class RecordedExperiment:
 
     @classmethod
     def from_bag(cls, bag: Bag | str | os.PathLike[str]) -> "RecordedExperiment":
-        """Decode a bag written by the recorder (or by :class:`~aimole_ros.bag_writer.BagWriter`).
+        """Decode a bag written by the recorder (or by :class:`~aimole_ros.bag.BagWriter`).
 
         Raises
         ------

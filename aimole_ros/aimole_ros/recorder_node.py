@@ -1,4 +1,4 @@
-"""ROS 2 node ``recorder``: every topic of an experiment into a crash-safe rosbag2 MCAP bag.
+"""ROS 2 node ``recorder``: every topic of an experiment into a split rosbag2 MCAP bag.
 
 Subscribes to every topic of :data:`aimole_ros.topics.EXPERIMENT_TOPICS` with the reliability
 and durability its publisher offers (transient-local for the one-off messages, so a reference or
@@ -6,15 +6,15 @@ input published before the recorder matched is still recorded) and a keep-all hi
 burst of lockstep joint states is queued rather than overwritten. Subscriptions are raw: the
 CDR bytes the publisher's rclpy serializer produced go into the bag unchanged.
 
-The bag (:class:`aimole_ros.bag_writer.BagWriter`) is checkpointed after every
-``/aimole/trial_result`` and every ``flush_period`` seconds, so a recorder killed at any time
-leaves a bag that opens in every reader and holds every completed trial. SIGINT and SIGTERM
+The bag (:class:`aimole_ros.bag.BagWriter`) closes its current ``.mcap`` file after every
+``/aimole/trial_result`` and every ``split_period`` seconds, so a recorder killed at any time
+leaves a bag whose files are all complete and hold every completed trial. SIGINT and SIGTERM
 close it cleanly.
 
 Parameters
 ----------
 bag_dir : string        directory to create for the bag (default ``aimole_bag_<UTC time>``)
-flush_period : double   seconds between checkpoints besides those after trial results
+split_period : double   [s] longest time a message waits in the open file (30)
 """
 
 from __future__ import annotations
@@ -29,11 +29,15 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 from aimole_ros import topics
-from aimole_ros.bag_writer import BagWriter
-from aimole_ros.message_definitions import message_class
+from aimole_ros.bag import BagWriter, message_class
 from aimole_ros.node_main import node_arguments, spin_until_shutdown
+from aimole_ros.parameters import Param, declare_parameters
 
 NODE_NAME = "recorder"
+PARAMETERS = (
+    Param("bag_dir", "", "directory to create for the bag; empty: aimole_bag_<UTC time>"),
+    Param("split_period", 30.0, "longest time a message waits in the open file [s]", 0.01),
+)
 
 
 def recording_qos(offered: QoSProfile) -> QoSProfile:
@@ -51,45 +55,26 @@ class RecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        default_dir = "aimole_bag_" + datetime.now(timezone.utc).strftime("%Y%m%d_%H%M%S")
-        self.declare_parameter("bag_dir", default_dir)
-        self.declare_parameter("flush_period", 1.0)
-        bag_dir = str(self.get_parameter("bag_dir").value) or default_dir
-        flush_period = float(self.get_parameter("flush_period").value)
-        if not flush_period > 0.0:
-            raise ValueError(f"flush_period must be positive, got {flush_period}")
-        self.bag = BagWriter(bag_dir)
+        values = declare_parameters(self, PARAMETERS)
+        bag_dir = values["bag_dir"] or "aimole_bag_" + datetime.now(timezone.utc).strftime(
+            "%Y%m%d_%H%M%S")
+        self.bag = BagWriter(bag_dir, topics.EXPERIMENT_TOPICS)
         self.trials_recorded = 0
         for topic, (msg_type, qos) in topics.EXPERIMENT_TOPICS.items():
-            self.bag.add_topic(topic, msg_type, qos)
-            self.create_subscription(
-                message_class(msg_type),
-                topic,
-                self._callback_for(topic),
-                recording_qos(qos),
-                raw=True,
-            )
-        self.bag.checkpoint()  # schemas and channels on disk before the first message
-        self.create_timer(flush_period, self._periodic_checkpoint)
+            self.create_subscription(message_class(msg_type), topic, self._callback_for(topic),
+                                     recording_qos(qos), raw=True)
+        self.create_timer(values["split_period"], self.bag.split)
         self.get_logger().info(
-            f"recording {len(topics.EXPERIMENT_TOPICS)} topics to {self.bag.bag_dir}"
-        )
+            f"recording {len(topics.EXPERIMENT_TOPICS)} topics to {self.bag.bag_dir}")
 
     def _callback_for(self, topic: str):
-        is_trial_result = topic == topics.TRIAL_RESULT
-
         def record(data: bytes) -> None:
             self.bag.write(topic, data, log_time_ns=time.time_ns())
-            if is_trial_result:
-                # A completed trial must survive a crash from now on.
-                self.bag.checkpoint()
+            if topic == topics.TRIAL_RESULT:
+                self.bag.split()  # a completed trial must survive a crash from now on
                 self.trials_recorded += 1
 
         return record
-
-    def _periodic_checkpoint(self) -> None:
-        if self.bag.pending_messages:
-            self.bag.checkpoint()
 
     def close(self) -> None:
         """Write everything received and close the bag."""

@@ -26,8 +26,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from rosbags.highlevel import AnyReaderError
 
-from aimole_ros.bag_reader import Bag
+from aimole_ros.bag import Bag, message_class, qos_from_rosbags
 from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
 
 #: Default verification tolerance [N m]. The re-run is the same computation on the same data
@@ -118,31 +119,6 @@ def verify_experiment(experiment: RecordedExperiment,
 # -- playback ---------------------------------------------------------------------------------
 
 
-def qos_from_profile(profile: dict[str, Any]):
-    """An :class:`rclpy.qos.QoSProfile` from one profile of a bag's ``offered_qos_profiles``."""
-    from rclpy.duration import Duration
-    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                           ReliabilityPolicy)
-
-    def policy(enum, value):
-        return enum(value) if isinstance(value, int) else enum[str(value).upper()]
-
-    def duration(value):
-        return Duration(seconds=int(value["sec"]), nanoseconds=int(value["nsec"]))
-
-    return QoSProfile(
-        history=policy(HistoryPolicy, profile["history"]),
-        depth=max(int(profile.get("depth", 1)), 1),
-        reliability=policy(ReliabilityPolicy, profile["reliability"]),
-        durability=policy(DurabilityPolicy, profile["durability"]),
-        deadline=duration(profile["deadline"]),
-        lifespan=duration(profile["lifespan"]),
-        liveliness=policy(LivelinessPolicy, profile["liveliness"]),
-        liveliness_lease_duration=duration(profile["liveliness_lease_duration"]),
-        avoid_ros_namespace_conventions=bool(profile["avoid_ros_namespace_conventions"]),
-    )
-
-
 def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
                 wait_for_subscribers: float = 0.0) -> int:
     """Republish every message of ``bag`` at its recorded pace (``rate`` x); return the count.
@@ -165,15 +141,13 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     import rclpy
 
-    from aimole_ros.message_definitions import message_class
-
     context = rclpy.Context()
     rclpy.init(args=[], context=context)
     node = rclpy.create_node("aimole_replay", context=context)
     try:
         publishers = {}
         for name, info in bag.topics.items():
-            qos = qos_from_profile(info.offered_qos_profiles[0]) if info.offered_qos_profiles \
+            qos = qos_from_rosbags(info.offered_qos_profiles[0]) if info.offered_qos_profiles \
                 else 10
             publishers[name] = node.create_publisher(message_class(info.msg_type), name, qos)
         deadline = time.monotonic() + wait_for_subscribers
@@ -232,11 +206,9 @@ def run(arguments: argparse.Namespace) -> int:
     bag_path = Path(arguments.bag)
     try:
         bag = Bag(bag_path)
-    except (FileNotFoundError, ValueError) as error:
+    except (FileNotFoundError, ValueError, AnyReaderError) as error:
         console.print(f"[red]cannot open {bag_path}: {error}")
         return 2
-    if not bag.complete:
-        console.print("[yellow]the MCAP file has no summary (cut short): reading what is there")
     status = 0
     if not arguments.publish_only:
         try:
@@ -289,7 +261,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``aimole replay``."""
-    parser.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or .mcap file")
+    parser.add_argument("bag", help="bag directory (metadata.yaml and its .mcap files)")
     parser.add_argument("--output", type=Path, default=None,
                         help="folder for summary.json, report.md and the plots "
                              "(default: <bag>_replay next to the bag)")

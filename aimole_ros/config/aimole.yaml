@@ -33,7 +33,7 @@ trial_manager:
 
 recorder:
   ros__parameters:
-    flush_period: 1.0
+    split_period: 30.0             # s; the bag also splits after every trial result
 
 scara_sim:
   ros__parameters:
