@@ -24,7 +24,7 @@ from typing import Callable, Optional, Sequence, Tuple
 import numpy as np
 from scipy.signal import butter, sosfiltfilt
 
-from aimole_core import autonomous_weights, norm_optimal_step
+from aimole_core import autonomous_weights, norm_optimal_step, normalized_errors
 
 InputLimits = Optional[Tuple[np.ndarray, np.ndarray]]
 
@@ -42,14 +42,6 @@ class Run:
         self.inputs.append(np.array(u))
         self.outputs.append(y)
         return y
-
-
-def normalized_errors(outputs: Sequence[np.ndarray], reference: np.ndarray) -> np.ndarray:
-    """``eps_j = ||r - y_j|| / ||r - y_1||`` for every trial's output ``y_j`` (shape ``(N, O)``)."""
-    norms = np.array([np.linalg.norm(reference - y) for y in outputs])
-    if norms.size == 0 or norms[0] == 0.0:
-        raise ValueError("need at least one trial with a nonzero first error")
-    return norms / norms[0]
 
 
 def true_model_ilc(plant, reference: np.ndarray, trials: int, input_limits: InputLimits = None,
@@ -213,7 +205,7 @@ def tune_pd_type_ilc(make_plant: Callable, reference: np.ndarray, trials: int,
         with np.errstate(all="ignore"):
             run = pd_type_ilc(make_plant(), reference, trials, point.gain_scale * limits, point,
                               input_limits)
-        eps = normalized_errors(run.outputs, reference)
+        eps = normalized_errors(reference, run.outputs)
         score = eps[-1] if len(eps) == trials and np.isfinite(eps[-1]) else np.inf
         if score < best_score:
             best, best_score = point, float(score)

@@ -17,7 +17,7 @@ their bounds, saturated samples). ``--sweep`` runs the robustness variants (AI-M
 
 Usage (from the repository root)::
 
-    PYTHONPATH=aimole_core:sim_scara:benchmarks .venv/bin/python benchmarks/learning.py
+    PYTHONPATH=aimole_core:scara_task:sim_scara:benchmarks .venv/bin/python benchmarks/learning.py
     ... benchmarks/learning.py --seeds 1 --methods aimole paper --references reach_and_inject
     ... benchmarks/learning.py --sweep --seeds 1
 """
@@ -41,18 +41,13 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from aimole_core import AIMOLE  # noqa: E402
+from aimole_core import AIMOLE, normalized_errors  # noqa: E402
 from aimole_core.gaussian_process import default_bounds  # noqa: E402
-from aimole_core.rollout import rollout  # noqa: E402
-
-try:  # the improved mode's prediction rule (newer cores)
-    from aimole_core.rollout import anchored_rollout  # noqa: E402
-except ImportError:  # pragma: no cover - older core
-    anchored_rollout = None
-from baselines import (PdIlcGains, normalized_errors, pd_feedback, pd_type_ilc,  # noqa: E402
+from aimole_core.rollout import anchored_rollout, rollout  # noqa: E402
+from baselines import (PdIlcGains, pd_feedback, pd_type_ilc,  # noqa: E402
                        true_model_ilc, tune_pd_feedback, tune_pd_type_ilc)
-from sim_scara import (OUTPUT_MATRIX, ScaraArm, ScaraParams, forward_kinematics,  # noqa: E402
-                       reference_motions)
+from scara_task import reference_motions, tip_distance_mm  # noqa: E402
+from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams  # noqa: E402
 from sim_scara.measurement import DEFAULT_ANGLE_NOISE  # noqa: E402
 
 SAMPLE_TIME = 0.01
@@ -113,12 +108,6 @@ def torque_box(params: ScaraParams) -> tuple:
     return -limits, limits
 
 
-def tip_errors_mm(output: np.ndarray, reference: np.ndarray, params: ScaraParams) -> np.ndarray:
-    """Needle-tip position error per sample (mm), rigid-arm forward kinematics."""
-    difference = forward_kinematics(output, params) - forward_kinematics(reference, params)
-    return 1e3 * np.linalg.norm(difference, axis=1)
-
-
 def summarise(eps: np.ndarray, output: np.ndarray, reference: np.ndarray, params: ScaraParams) -> dict:
     """Figures of one learning run (trial numbers 1-based, ``None`` if never reached)."""
     def first(threshold: float):
@@ -128,7 +117,7 @@ def summarise(eps: np.ndarray, output: np.ndarray, reference: np.ndarray, params
     def at(trial: int):
         return float(eps[trial - 1]) if len(eps) >= trial else None
 
-    tip = tip_errors_mm(output, reference, params)
+    tip = tip_distance_mm(reference, output, params)
     return {
         "eps": [float(e) for e in eps],
         "to_0.2": first(0.2),
@@ -164,7 +153,7 @@ def predicted_output(model, x: np.ndarray, u: np.ndarray, u_next: np.ndarray, re
     output_matrix = OUTPUT_MATRIX
     if getattr(report, "predicted_next_output", None) is not None:
         return report.predicted_next_output  # the predictive mode's own prediction
-    if mode != "paper" and anchored_rollout is not None:
+    if mode != "paper":
         states, _, _ = anchored_rollout(model, x, u, (u_next - u)[None])
         return states[0, 1:] @ output_matrix.T
     states, _, _ = rollout(model, x[0], u_next[None])
@@ -226,7 +215,7 @@ def run_true_model(variant: Variant, reference_name: str, seed: int) -> dict:
     arm = make_arm(variant, seed)
     u0 = first_aimole_input(reference, variant.params, seed)
     run = true_model_ilc(arm, reference, TRIALS, torque_box(variant.params), initial_input=u0)
-    return summarise(normalized_errors(run.outputs, reference), run.outputs[-1], reference,
+    return summarise(np.asarray(normalized_errors(reference, run.outputs)), run.outputs[-1], reference,
                      variant.params)
 
 
@@ -237,7 +226,7 @@ def run_pd_ilc(variant: Variant, reference_name: str, seed: int, gains: PdIlcGai
     limits = np.asarray(variant.params.torque_limits)
     run = pd_type_ilc(arm, reference, TRIALS, gains.gain_scale * limits, gains,
                       torque_box(variant.params))
-    figures = summarise(normalized_errors(run.outputs, reference), run.outputs[-1], reference,
+    figures = summarise(np.asarray(normalized_errors(reference, run.outputs)), run.outputs[-1], reference,
                         variant.params)
     figures["gains"] = asdict(gains)
     return figures

@@ -2,7 +2,7 @@
 
 Prints wall-clock figures (median of repeats) for the default arm and the optional effects::
 
-    PYTHONPATH=sim_scara .venv/bin/python benchmarks/sim_speed.py
+    PYTHONPATH=scara_task:sim_scara .venv/bin/python benchmarks/sim_speed.py
 """
 
 from __future__ import annotations

@@ -3,10 +3,11 @@
 <package format="3">
   <name>sim_scara</name>
   <version>0.1.0</version>
-  <description>Simulated two-joint SCARA arm (Lagrange dynamics, friction, limits, encoder noise), its reference motions and its ROS 2 node.</description>
+  <description>Simulated two-joint SCARA arm (Lagrange dynamics, friction, limits, encoder noise), and its ROS 2 node.</description>
   <maintainer email="maintainers@aimole-project.org">AI-MOLE maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>scara_task</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

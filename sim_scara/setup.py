@@ -18,7 +18,7 @@ setup(
     zip_safe=True,
     maintainer="AI-MOLE maintainers",
     maintainer_email="maintainers@aimole-project.org",
-    description="Simulated two-joint SCARA arm (Lagrange dynamics, friction, limits, encoder noise), its reference motions and its ROS 2 node.",
+    description="Simulated two-joint SCARA arm (Lagrange dynamics, friction, limits, encoder noise), and its ROS 2 node.",
     license="Apache-2.0",
     entry_points={"console_scripts": ["scara_sim = sim_scara.scara_sim_node:main"]},
 )

@@ -16,11 +16,11 @@ import numpy as np
 from aimole_core import AIMOLE
 from aimole_msgs.msg import LearningProgress
 from sensor_msgs.msg import JointState
-from sim_scara import JOINT_NAMES, ScaraArm, ScaraParams, reference_motions
+from scara_task import JOINT_NAMES, ArmSpec, reference_motions, tip_error_mm
+from sim_scara import ScaraArm
 
 from aimole_ros import conversions, topics
 from aimole_ros.bag import BagWriter
-from aimole_ros.task_space import TipErrorMeter
 
 SAMPLE_TIME = 0.025
 DURATION = 0.5  # 20 samples: a real learning run that takes seconds, not minutes
@@ -33,10 +33,9 @@ def write_learning_bag(bag_dir: Path, references=("reach_and_inject",), trials: 
     """Learn ``trials`` trials per reference offline and record them; return the learner's
     normalised errors per reference."""
     joints = tuple(JOINT_NAMES)
-    limits = np.array(ScaraParams().torque_limits)
+    limits = np.array(ArmSpec().torque_limits)
     config = conversions.LearnerConfig(mode, seed, (tuple(-limits), tuple(limits)), joints)
     motions = reference_motions(sample_time=SAMPLE_TIME, duration=DURATION)
-    meter = TipErrorMeter.default()
     output_matrix = conversions.joint_output_matrix(joints)
     state_names = tuple(conversions.joint_state_names(joints))
     errors: dict[str, list[float]] = {}
@@ -79,7 +78,7 @@ def write_learning_bag(bag_dir: Path, references=("reach_and_inject",), trials: 
                 started = time.perf_counter()
                 learner.observe(np.array(received.inputs), np.array(received.states))
                 seconds = time.perf_counter() - started
-                rms, peak = meter.errors_mm(reference.positions, states[1:] @ output_matrix.T)
+                rms, peak = tip_error_mm(reference.positions, states[1:] @ output_matrix.T)
                 send(topics.PROGRESS, LearningProgress(
                     trial_index=trial, reference_name=name,
                     normalized_error=learner.normalized_errors[-1], tip_rms_mm=rms,

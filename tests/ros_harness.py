@@ -15,7 +15,8 @@ from typing import Any, Callable
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from sim_scara import ScaraArm, ScaraParams, reference_motions
+from scara_task import ArmSpec, reference_motions
+from sim_scara import ScaraArm, ScaraParams
 
 from aimole_ros import experiment
 from aimole_ros.conversions import Reference, TrialData, joint_state_names
@@ -27,7 +28,7 @@ STATES = tuple(joint_state_names(JOINTS))
 SAMPLE_TIME = 0.01
 DURATION = 0.5  # the shortest trial the reference motions allow
 COUNT = 50  # samples of such a trial
-TORQUE_LIMITS = np.array(ScaraParams().torque_limits)
+TORQUE_LIMITS = np.array(ArmSpec().torque_limits)
 
 
 def short_reference(name: str, motion: str = "workspace_sweep") -> Reference:

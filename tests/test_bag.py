@@ -262,7 +262,7 @@ def test_a_killed_writer_leaves_every_closed_split(tmp_path):
 def _subprocess_env() -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(
-        [str(ROOT / p) for p in ("aimole_core", "sim_scara", "aimole_ros")]
+        [str(ROOT / p) for p in ("aimole_core", "scara_task", "sim_scara", "aimole_ros")]
         + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     return env
 

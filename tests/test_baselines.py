@@ -16,7 +16,8 @@ from scipy.linalg import expm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
-from baselines import (PdIlcGains, error_derivatives, normalized_errors, pd_feedback,  # noqa: E402
+from aimole_core import normalized_errors  # noqa: E402
+from baselines import (PdIlcGains, error_derivatives, pd_feedback,  # noqa: E402
                        pd_type_ilc, true_model_ilc, tune_pd_feedback, tune_pd_type_ilc,
                        zero_phase_lowpass)
 
@@ -117,7 +118,7 @@ def test_true_model_ilc_follows_the_closed_form_error_recursion():
     learning = np.linalg.solve(p.T @ w @ p + s, p.T @ w)
     expected = np.linalg.matrix_power(np.eye(40) - p @ learning, 14) @ reference.ravel()
     np.testing.assert_allclose((reference - run.outputs[-1]).ravel(), expected, atol=1e-9)
-    eps = normalized_errors(run.outputs, reference)
+    eps = normalized_errors(reference, run.outputs)
     assert np.all(np.diff(eps) < 0.0)  # norm-optimal ILC with the true model is monotone
     assert eps[-1] < 0.2
 
@@ -137,7 +138,7 @@ def test_p_type_ilc_converges_on_a_first_order_plant():
     reference = smooth_reference(50, plant.sample_time)
     gains = PdIlcGains(gain_scale=0.5, derivative_time=0.0, acceleration_time=0.0, cutoff_hz=1e3)
     run = pd_type_ilc(plant, reference, 25, np.array([0.5, 0.5]), gains)
-    eps = normalized_errors(run.outputs, reference)
+    eps = normalized_errors(reference, run.outputs)
     assert eps[-1] < 1e-3
     assert np.all(np.diff(eps) < 0.0)
     # the learned input is the plant inverse: u[n] = r[n] - 0.5 r[n-1]
@@ -154,7 +155,7 @@ def test_pd_type_ilc_with_half_the_inverse_gains_learns_a_stable_second_order_pl
     gains = PdIlcGains(gain_scale=0.5 * omega**2, derivative_time=2 * zeta / omega,
                        acceleration_time=1.0 / omega, cutoff_hz=10.0)
     run = pd_type_ilc(plant, reference, 12, np.full(2, gains.gain_scale), gains)
-    eps = normalized_errors(run.outputs, reference)
+    eps = normalized_errors(reference, run.outputs)
     assert np.all(np.diff(eps) < 0.0)
     assert 0.35 < eps[1] < 0.65  # the first update halves the error
     assert eps[-1] < 0.02  # floor: the zero-order hold's half-sample delay and the ends
@@ -167,7 +168,7 @@ def test_tuning_picks_the_best_grid_point():
     best, score = tune_pd_type_ilc(lambda: plant, reference, 10, np.ones(2), grid)
     assert best.gain_scale == 0.5
     run = pd_type_ilc(plant, reference, 10, 0.5 * np.ones(2), best)
-    assert score == pytest.approx(normalized_errors(run.outputs, reference)[-1])
+    assert score == pytest.approx(normalized_errors(reference, run.outputs)[-1])
 
 
 def test_error_derivatives_are_exact_on_a_quadratic():
@@ -208,8 +209,3 @@ def test_pd_feedback_tuning_prefers_stable_stiff_gains():
     # 1e5 N m/rad on a unit mass at 100 Hz is unstable; 10 lags far behind
     np.testing.assert_allclose(stiffness, [300.0, 300.0])
     np.testing.assert_allclose(output, pd_feedback(plant, reference, stiffness, damping))
-
-
-def test_normalized_errors_rejects_a_zero_first_error():
-    with pytest.raises(ValueError):
-        normalized_errors([np.zeros((3, 2))], np.zeros((3, 2)))

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PYTHON_PACKAGES = ("aimole_core", "sim_scara", "aimole_ros")
+PYTHON_PACKAGES = ("aimole_core", "scara_task", "sim_scara", "aimole_ros")
 
 rclpy = pytest.importorskip("rclpy")
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402

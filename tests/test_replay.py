@@ -140,7 +140,7 @@ def test_publish_emits_every_message_on_loopback_at_the_recorded_pace(tmp_path):
     node.create_subscription(String, topics.LEARNER_CONFIG, latched.append, qos)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(
-        [str(ROOT / p) for p in ("aimole_core", "sim_scara", "aimole_ros")]
+        [str(ROOT / p) for p in ("aimole_core", "scara_task", "sim_scara", "aimole_ros")]
         + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     player = subprocess.Popen(
         [sys.executable, "-m", "aimole_ros.replay", str(bag_dir), "--publish-only",

@@ -17,12 +17,13 @@ import pytest
 pytest.importorskip("rclpy")
 matplotlib_image = pytest.importorskip("matplotlib.image")
 
+from scara_task import ArmSpec  # noqa: E402
+
 from aimole_ros import conversions, topics  # noqa: E402
 from aimole_ros.bag import BagWriter  # noqa: E402
 from aimole_ros.recorded_experiment import RecordedExperiment  # noqa: E402
 from aimole_ros.report import (  # noqa: E402
     PLOT_FILES,
-    default_link_lengths,
     experiment_metrics,
     learning_curve_figure,
     tip_path_figure,
@@ -71,7 +72,7 @@ def _experiment_messages():
 
 
 def _chord_mm(delta: float) -> float:
-    l1, l2 = default_link_lengths()
+    l1, l2 = ArmSpec().link_lengths
     return 1e3 * 2.0 * math.hypot(l1, l2) * math.sin(abs(delta) / 2.0)
 
 
@@ -103,7 +104,7 @@ def test_figures_use_a_log_axis_and_forward_kinematics():
     assert figure.axes[0].get_yscale() == "log"
     np.testing.assert_allclose(figure.axes[0].lines[0].get_ydata(),
                                np.array(DELTAS) / DELTAS[0], rtol=1e-12)
-    l1, l2 = default_link_lengths()
+    l1, l2 = ArmSpec().link_lengths
     figure = tip_path_figure(experiment, metrics, (l1, l2))
     reference_line = figure.axes[0].lines[0]
     alpha, beta = _reference().positions.T

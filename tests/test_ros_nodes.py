@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from aimole_core import AIMOLE
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
-from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams, forward_kinematics, reference_motions
+from scara_task import forward_kinematics, reference_motions
+from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams
 from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 

@@ -193,7 +193,7 @@ def test_invalid_mode_parameter_is_rejected(context) -> None:
 
 def _node_environment() -> dict[str, str]:
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(REPO / "sim_scara"), env.get("PYTHONPATH", "")])
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO / "scara_task"), str(REPO / "sim_scara"), env.get("PYTHONPATH", "")])
     return env
 
 

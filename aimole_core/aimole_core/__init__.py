@@ -14,6 +14,7 @@ Building blocks for benchmarks: :func:`autonomous_weights`, :func:`norm_optimal_
 from .dynamics_model import GPDynamicsModel
 from .gaussian_process import GaussianProcess, Hyperparameters
 from .learner import AIMOLE, MODES, LearningResult, UpdateReport, learn, learning_update
+from .metrics import error_norm, normalized_errors
 from .norm_optimal import autonomous_weights, norm_optimal_deltas, norm_optimal_step
 from .rollout import lifted_jacobian, rollout, rollout_with_jacobian
 
@@ -26,11 +27,13 @@ __all__ = [
     "MODES",
     "UpdateReport",
     "autonomous_weights",
+    "error_norm",
     "learn",
     "learning_update",
     "lifted_jacobian",
     "norm_optimal_deltas",
     "norm_optimal_step",
+    "normalized_errors",
     "rollout",
     "rollout_with_jacobian",
 ]

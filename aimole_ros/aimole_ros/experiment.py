@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import os
 import signal
 import subprocess
@@ -86,9 +87,10 @@ def experiment_environment(base: dict[str, str] | None = None) -> dict[str, str]
     # Domains above 101 collide with Linux ephemeral ports; 60-99 keeps clear of 0 and of 42.
     env.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 40))
     roots = []
-    for package in ("aimole_ros", "sim_scara", "aimole_core"):
-        module = sys.modules.get(package) or __import__(package)
-        roots.append(str(Path(module.__file__).resolve().parents[1]))
+    for package in ("aimole_ros", "scara_task", "sim_scara", "aimole_core"):
+        spec = importlib.util.find_spec(package)  # located, not imported: no simulator needed
+        if spec is not None and spec.origin:
+            roots.append(str(Path(spec.origin).resolve().parents[1]))
     existing = env.get("PYTHONPATH", "")
     env["PYTHONPATH"] = os.pathsep.join(roots + ([existing] if existing else []))
     env.setdefault("MPLBACKEND", "Agg")

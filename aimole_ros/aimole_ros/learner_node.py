@@ -38,6 +38,7 @@ from aimole_core import AIMOLE
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from scara_task import ArmSpec, tip_error_mm
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
@@ -58,7 +59,6 @@ from aimole_ros.conversions import (
 )
 from aimole_ros.parameters import declare_optional_floats
 from aimole_ros.node_main import node_arguments, spin_until_shutdown
-from aimole_ros.task_space import TipErrorMeter
 
 NODE_NAME = "learner"
 
@@ -86,7 +86,7 @@ class LearnerNode(Node):
             input_limits=None if not limits else (tuple(-v for v in limits), tuple(limits)),
             input_names=self._joint_names,
         )
-        self._tip_meter = TipErrorMeter(link_lengths) if link_lengths else TipErrorMeter.default()
+        self._arm = ArmSpec(link_lengths=tuple(link_lengths)) if link_lengths else ArmSpec()
         self._trials_per_reference = int(self.get_parameter("trials_per_reference").value)
 
         self._reference: Reference | None = None
@@ -164,9 +164,8 @@ class LearnerNode(Node):
         if not done:
             next_input = self._learner.next_input()
         compute_time = time.perf_counter() - started
-        rms_mm, max_mm = self._tip_meter.errors_mm(
-            self._reference.positions, trial.states[1:] @ self._output_matrix.T
-        )
+        rms_mm, max_mm = tip_error_mm(
+            self._reference.positions, trial.states[1:] @ self._output_matrix.T, self._arm)
         progress = LearningProgress(
             trial_index=trial.trial_index,
             reference_name=trial.reference_name,

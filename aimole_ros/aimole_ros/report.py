@@ -5,7 +5,7 @@ Every figure is recomputed from the recorded trial data (not from what the learn
 - normalised error ``eps_j = ||r - y_j|| / ||r - y_1||`` over the completed trials, ``y_1`` the
   first completed trial, ``y_j[n] = C x_j[n+1]`` the measured joint positions;
 - needle-tip error: distance between the tip positions (forward kinematics of the SCARA,
-  :func:`sim_scara.forward_kinematics`) of ``y_j`` and of ``r``, RMS and maximum in mm.
+  :func:`scara_task.tip_distance_mm`) of ``y_j`` and of ``r``, RMS and maximum in mm.
 
 Plots (matplotlib, Agg backend): ``learning_curve.png`` (eps per trial, log axis),
 ``joint_tracking.png`` (final trial against the reference, per joint), ``tip_path.png``
@@ -22,6 +22,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from aimole_core.metrics import normalized_errors
+from scara_task import ArmSpec, forward_kinematics, tip_distance_mm, tip_error_mm
 
 from aimole_ros.conversions import TrialData, joint_output_matrix
 from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
@@ -42,31 +44,9 @@ class ReferenceMetrics:
     aborted_trials: list[int]
 
 
-def tip_positions(joint_angles: np.ndarray, link_lengths: tuple[float, float]) -> np.ndarray:
-    """Needle-tip positions [m], shape ``(N, 2)``, of joint angles ``(N, 2)`` [rad]."""
-    from sim_scara import ScaraParams, forward_kinematics
-
-    return forward_kinematics(np.asarray(joint_angles, dtype=float),
-                              ScaraParams(link_lengths=tuple(link_lengths)))
-
-
-def default_link_lengths() -> tuple[float, float]:
-    """Link lengths [m] of the default simulated arm (what the learner uses unless told)."""
-    from sim_scara import ScaraParams
-
-    return tuple(ScaraParams().link_lengths)
-
-
 def measured_outputs(trial: TrialData, joint_names: tuple[str, ...]) -> np.ndarray:
     """``y[n] = C x[n+1]``: the measured joint positions of a trial, shape ``(N, J)``."""
     return trial.states[1:] @ joint_output_matrix(joint_names).T
-
-
-def tip_error_mm(reference: np.ndarray, outputs: np.ndarray,
-                 link_lengths: tuple[float, float]) -> np.ndarray:
-    """Tip distance [mm] per sample between the reference's and the measured pose."""
-    return 1e3 * np.linalg.norm(
-        tip_positions(outputs, link_lengths) - tip_positions(reference, link_lengths), axis=1)
 
 
 def reference_metrics(record: ReferenceRecord, joint_names: tuple[str, ...],
@@ -81,26 +61,20 @@ def reference_metrics(record: ReferenceRecord, joint_names: tuple[str, ...],
     if record.reference is None:
         raise ValueError(f"the bag holds trials of {record.name!r} but not its reference")
     r = record.reference.positions
-    indices, eps, rms, peak = [], [], [], []
-    first_norm = None
-    for trial in record.completed_trials:
-        y = measured_outputs(trial, joint_names)
-        error_norm = float(np.linalg.norm(r - y))
-        first_norm = error_norm if first_norm is None else first_norm
-        indices.append(trial.trial_index)
-        eps.append(error_norm / first_norm if first_norm > 0 else 0.0)
-        distance = tip_error_mm(r, y, link_lengths)
-        rms.append(float(np.sqrt(np.mean(distance**2))))
-        peak.append(float(np.max(distance)))
-    aborted = [trial.trial_index for trial in record.trials if trial.aborted]
-    return ReferenceMetrics(record.name, record.mode, indices, eps, rms, peak, aborted)
+    arm = ArmSpec(link_lengths=tuple(link_lengths))
+    outputs = [measured_outputs(trial, joint_names) for trial in record.completed_trials]
+    tip = [tip_error_mm(r, y, arm) for y in outputs]
+    return ReferenceMetrics(
+        record.name, record.mode, [trial.trial_index for trial in record.completed_trials],
+        normalized_errors(r, outputs), [rms for rms, _ in tip], [peak for _, peak in tip],
+        [trial.trial_index for trial in record.trials if trial.aborted])
 
 
 def experiment_metrics(experiment: RecordedExperiment,
                        link_lengths: tuple[float, float] | None = None) -> list[ReferenceMetrics]:
     """:func:`reference_metrics` for every reference that has trials, in recording order."""
     joint_names = _joint_names(experiment)
-    lengths = link_lengths or default_link_lengths()
+    lengths = link_lengths or ArmSpec().link_lengths
     return [reference_metrics(record, joint_names, lengths)
             for record in experiment.references.values() if record.trials]
 
@@ -200,8 +174,9 @@ def tip_path_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetri
                              squeeze=False)
     for col, (name, reference, trial, y) in enumerate(finals):
         ax = axes[0][col]
-        ref_tip = 1e3 * tip_positions(reference.positions, link_lengths)
-        tip = 1e3 * tip_positions(y, link_lengths)
+        arm = ArmSpec(link_lengths=tuple(link_lengths))
+        ref_tip = 1e3 * forward_kinematics(reference.positions, arm)
+        tip = 1e3 * forward_kinematics(y, arm)
         ax.plot(ref_tip[:, 0], ref_tip[:, 1], "k--", label="reference")
         ax.plot(tip[:, 0], tip[:, 1], label=f"trial {trial.trial_index + 1}")
         ax.set(title=name, xlabel="x [mm]", ylabel="y [mm]")
@@ -217,7 +192,7 @@ def tip_error_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetr
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for name, reference, trial, y in _final_trials(experiment, metrics):
         t = (np.arange(reference.num_samples) + 1) * reference.sample_time
-        ax.plot(t, tip_error_mm(reference.positions, y, link_lengths),
+        ax.plot(t, tip_distance_mm(reference.positions, y, ArmSpec(link_lengths=tuple(link_lengths))),
                 label=f"{name}, trial {trial.trial_index + 1}")
     ax.set(xlabel="time [s]", ylabel="tip error [mm]", title="Needle-tip error of the final trial")
     ax.grid(True, alpha=0.3)
@@ -229,7 +204,7 @@ def write_plots(experiment: RecordedExperiment, metrics: list[ReferenceMetrics],
                 out_dir: Path, link_lengths: tuple[float, float] | None = None) -> list[Path]:
     """Write the four PNG plots (see the module docstring); return their paths."""
     plt = _pyplot()
-    lengths = link_lengths or default_link_lengths()
+    lengths = link_lengths or ArmSpec().link_lengths
     figures = (learning_curve_figure(metrics), joint_tracking_figure(experiment, metrics),
                tip_path_figure(experiment, metrics, lengths),
                tip_error_figure(experiment, metrics, lengths))

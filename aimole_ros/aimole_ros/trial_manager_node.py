@@ -27,7 +27,7 @@ publisher's first messages would otherwise be lost.
 
 Parameters
 ----------
-references : string[]             reference motions (``sim_scara.reference_motions``), unset: all
+references : string[]             reference motions (``scara_task.reference_motions``), unset: all
 trials_per_reference : int        trials per reference, probes included (15)
 duration : double                 trial length [s], 0 for the motions' own length
 sample_time : double              [s] (0.01)
@@ -62,7 +62,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from sim_scara import ScaraParams, reference_motions
+from scara_task import ArmSpec, check_reference, reference_motions
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -106,7 +106,7 @@ class TrialManagerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        defaults = ScaraParams()
+        defaults = ArmSpec()
         wanted = declare_optional_array(self, "references", Parameter.Type.STRING_ARRAY)
         self.declare_parameter("trials_per_reference", 15)
         self.declare_parameter("duration", 0.0)

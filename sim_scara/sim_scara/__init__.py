@@ -1,15 +1,18 @@
-"""Simulated two-joint SCARA arm for AI-MOLE: dynamics, kinematics, reference motions, ROS node.
+"""Simulated two-joint SCARA arm for AI-MOLE: dynamics, friction, limits, sensors, ROS node.
 
 The pure part (everything importable from here) needs only numpy; the ROS node lives in
-:mod:`sim_scara.scara_sim_node` and is imported only when run.
+:mod:`sim_scara.scara_sim_node` and is imported only when run. The task knowledge (kinematics,
+reference motions, joint names, home pose) comes from :mod:`scara_task` and is re-exported.
 """
+
+from scara_task import (REFERENCE_NAMES, forward_kinematics, inverse_kinematics, reference_motions,
+                        tip_jacobian, workspace_radius)
 
 from .arm import OUTPUT_MATRIX, ScaraArm
 from .dynamics import ArmDynamics, inverse_dynamics, kinetic_energy
-from .kinematics import forward_kinematics, inverse_kinematics, tip_jacobian, workspace_radius
 from .measurement import DEFAULT_ANGLE_NOISE
 from .params import HOME_POSE, JOINT_NAMES, STATE_NAMES, ScaraParams
-from .references import REFERENCE_NAMES, reference_motions, reference_torques
+from .references import reference_torques
 
 __all__ = [
     "ArmDynamics",

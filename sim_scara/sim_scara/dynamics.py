@@ -31,10 +31,10 @@ import math
 from types import ModuleType
 
 import numpy as np
+from scara_task.kinematics import tip_jacobian_entries, tip_position
+from scara_task.validation import as_finite_array
 
-from .kinematics import tip_jacobian_entries, tip_position
 from .params import ScaraParams
-from .validation import as_finite_array
 
 #: Largest ``step * rate`` accepted when the number of RK4 substeps is chosen automatically:
 #: RK4's real stability bound is 2.79; 0.5 keeps the stiffest mode (friction near zero speed,

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from scara_task.validation import as_finite_array
 
-from .validation import as_finite_array
 
 #: Velocity noise per unit angle noise (1/s) when ``noise_std`` is a scalar: a drive's velocity
 #: estimate from encoder differences over about 20 ms has ``sqrt(2) * sigma / 0.02 s ~ 70 sigma``

@@ -16,15 +16,12 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-#: Names of the two joints, in the order of every array in this package and on the ROS topics.
-JOINT_NAMES: tuple[str, str] = ("joint1", "joint2")
+from scara_task import HOME_POSE, JOINT_NAMES, ArmSpec
+
+_TASK = ArmSpec()  # geometry and limits: the task's values, shared with a real arm's controller
 
 #: Names of the measured state ``x = [alpha, beta, alpha_dot, beta_dot]``.
 STATE_NAMES: tuple[str, str, str, str] = ("alpha", "beta", "alpha_dot", "beta_dot")
-
-#: Home pose (alpha, beta): every trial starts here at rest, every reference starts and ends here.
-#: Elbow bent by 90 degrees puts the tip mid-workspace, 285 mm from the base axis.
-HOME_POSE: tuple[float, float] = (0.0, 0.5 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -91,7 +88,7 @@ class ScaraParams:
         Damping ratio of the elastic payload mount.
     """
 
-    link_lengths: tuple[float, float] = (0.225, 0.175)
+    link_lengths: tuple[float, float] = _TASK.link_lengths
     link_masses: tuple[float, float] = (3.5, 2.0)
     link_com: tuple[float, float] = (0.13, 0.085)
     link_inertias: tuple[float, float] = (0.016, 0.007)
@@ -102,9 +99,9 @@ class ScaraParams:
     viscous_friction: tuple[float, float] = (1.2, 0.5)
     coulomb_friction: tuple[float, float] = (2.0, 1.0)
     friction_velocity: float = 0.02
-    torque_limits: tuple[float, float] = (60.0, 25.0)
-    joint_lower: tuple[float, float] = (math.radians(-132.0), math.radians(-141.0))
-    joint_upper: tuple[float, float] = (math.radians(132.0), math.radians(141.0))
+    torque_limits: tuple[float, float] = _TASK.torque_limits
+    joint_lower: tuple[float, float] = _TASK.joint_lower
+    joint_upper: tuple[float, float] = _TASK.joint_upper
     stop_stiffness: float = 2.0e4
     stop_damping: float = 1.5e4
     encoder_counts_per_rev: int = 2**17

@@ -11,7 +11,7 @@ from types import ModuleType
 
 import numpy as np
 
-from .params import ScaraParams
+from .arm import ArmSpec, Geometry
 from .validation import as_finite_array
 
 
@@ -29,36 +29,36 @@ def tip_jacobian_entries(alpha, beta, lengths: tuple[float, float], xp: ModuleTy
     return (-l1 * xp.sin(alpha) - l2 * s12, -l2 * s12, l1 * xp.cos(alpha) + l2 * c12, l2 * c12)
 
 
-def forward_kinematics(q: np.ndarray, params: ScaraParams | None = None) -> np.ndarray:
+def forward_kinematics(q: np.ndarray, params: Geometry | None = None) -> np.ndarray:
     """Needle-tip position in the base frame.
 
     Parameters
     ----------
     q : ndarray, shape (N, 2) or (2,)
         Joint angles ``[alpha, beta]`` in radians.
-    params : ScaraParams, optional
-        Arm geometry; the default arm if omitted.
+    params : ArmSpec or sim_scara.ScaraParams, optional
+        Arm geometry (its ``link_lengths``); the default arm if omitted.
 
     Returns
     -------
     ndarray, same leading shape as ``q``, last axis ``(x, y)``
         Tip position in metres.
     """
-    params = params or ScaraParams()
+    params = params or ArmSpec()
     q = as_finite_array(q, "q", last_dim=2)
     x, y = tip_position(q[..., 0], q[..., 1], params.link_lengths)
     return np.stack([x, y], axis=-1)
 
 
-def tip_jacobian(q: np.ndarray, params: ScaraParams | None = None) -> np.ndarray:
+def tip_jacobian(q: np.ndarray, params: Geometry | None = None) -> np.ndarray:
     """Jacobian ``d tip / d q`` of the tip position, shape ``q.shape[:-1] + (2, 2)``."""
-    params = params or ScaraParams()
+    params = params or ArmSpec()
     q = as_finite_array(q, "q", last_dim=2)
     j11, j12, j21, j22 = tip_jacobian_entries(q[..., 0], q[..., 1], params.link_lengths)
     return np.stack([np.stack([j11, j12], axis=-1), np.stack([j21, j22], axis=-1)], axis=-2)
 
 
-def inverse_kinematics(tip: np.ndarray, params: ScaraParams | None = None,
+def inverse_kinematics(tip: np.ndarray, params: Geometry | None = None,
                        elbow: int = 1) -> np.ndarray:
     """Joint angles that put the tip at a given position (closed form).
 
@@ -66,8 +66,8 @@ def inverse_kinematics(tip: np.ndarray, params: ScaraParams | None = None,
     ----------
     tip : ndarray, shape (N, 2) or (2,)
         Tip positions ``(x, y)`` in metres.
-    params : ScaraParams, optional
-        Arm geometry; the default arm if omitted.
+    params : ArmSpec or sim_scara.ScaraParams, optional
+        Arm geometry (its ``link_lengths``); the default arm if omitted.
     elbow : {1, -1}
         Sign of ``beta``: ``1`` (default) is the branch of the home pose.
 
@@ -84,7 +84,7 @@ def inverse_kinematics(tip: np.ndarray, params: ScaraParams | None = None,
     """
     if elbow not in (1, -1):
         raise ValueError(f"elbow must be 1 or -1, got {elbow!r}")
-    params = params or ScaraParams()
+    params = params or ArmSpec()
     tip = as_finite_array(tip, "tip", last_dim=2)
     l1, l2 = params.link_lengths
     x, y = tip[..., 0], tip[..., 1]
@@ -99,9 +99,9 @@ def inverse_kinematics(tip: np.ndarray, params: ScaraParams | None = None,
     return np.stack([alpha, beta], axis=-1)
 
 
-def workspace_radius(params: ScaraParams | None = None) -> tuple[float, float]:
+def workspace_radius(params: ArmSpec | None = None) -> tuple[float, float]:
     """Smallest and largest tip distance from the base axis the joint limits allow (m)."""
-    params = params or ScaraParams()
+    params = params or ArmSpec()
     l1, l2 = params.link_lengths
     beta_max = min(max(abs(params.joint_lower[1]), abs(params.joint_upper[1])), math.pi)
     inner = math.sqrt(l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * math.cos(beta_max))

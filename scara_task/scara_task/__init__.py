@@ -1,0 +1,28 @@
+"""The injection task of the two-joint SCARA: what both a real arm's controller and the
+simulator know about it. Joint names, home pose, link lengths and limits (:class:`ArmSpec`),
+kinematics, the reference motions and their checks, and the needle-tip error in millimetres.
+
+Pure numpy; neither ROS nor the simulator is needed.
+"""
+
+from .arm import HOME_POSE, JOINT_NAMES, ArmSpec, Geometry
+from .kinematics import forward_kinematics, inverse_kinematics, tip_jacobian, workspace_radius
+from .metrics import tip_distance_mm, tip_error_mm
+from .references import DEFAULT_DURATION, REFERENCE_NAMES, check_reference, reference_motions
+
+__all__ = [
+    "ArmSpec",
+    "DEFAULT_DURATION",
+    "Geometry",
+    "HOME_POSE",
+    "JOINT_NAMES",
+    "REFERENCE_NAMES",
+    "check_reference",
+    "forward_kinematics",
+    "inverse_kinematics",
+    "reference_motions",
+    "tip_distance_mm",
+    "tip_error_mm",
+    "tip_jacobian",
+    "workspace_radius",
+]
