@@ -14,17 +14,6 @@ Every message is checked before it touches the learner: names are matched by nam
 finite values, the reference name and the trial index (must be the next one expected). A bad
 message is answered with a logged error; the learner is not updated and the node keeps running.
 Aborted trials are logged and not learned from.
-
-Parameters
-----------
-joint_names : string[]      joints (inputs and outputs), default ``["joint1", "joint2"]``
-mode : string               ``AIMOLE`` mode, empty for the library default
-seed : int                  ``AIMOLE`` seed
-torque_limits : double[]    symmetric limit per joint [N m]; empty for none
-link_lengths : double[]     SCARA link lengths [m] for the needle-tip error (kinematics are
-                            known on a real arm, the dynamics are what is learned)
-trials_per_reference : int  after this many observed trials the reference is done: progress
-                            says PHASE_DONE and no further input is published; 0 for no limit
 """
 
 from __future__ import annotations
@@ -38,29 +27,77 @@ from aimole_core import AIMOLE
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from scara_task import ArmSpec, tip_error_mm
+from rclpy.parameter import Parameter
+from scara_task import JOINT_NAMES, ArmSpec, tip_error_mm
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
 from aimole_ros import topics
-from aimole_ros.conversions import (
-    PHASE_CODES,
-    InputTrajectoryData,
-    LearnerConfig,
-    MessageError,
-    Reference,
-    TrialData,
-    input_trajectory_to_msg,
-    joint_output_matrix,
-    joint_state_names,
-    learner_config_to_msg,
-    reference_from_msg,
-    trial_result_from_msg,
-)
-from aimole_ros.parameters import declare_optional_floats
+from aimole_ros.conversions import (PHASE_CODES, InputTrajectoryData, LearnerConfig, MessageError,
+                                    Reference, TrialData, input_trajectory_to_msg,
+                                    joint_output_matrix, joint_state_names,
+                                    learner_config_to_msg, reference_from_msg,
+                                    trial_result_from_msg)
 from aimole_ros.node_main import node_arguments, spin_until_shutdown
+from aimole_ros.parameters import Param, declare_parameters, optional_array
 
 NODE_NAME = "learner"
+PARAMETERS = (
+    Param("joint_names", list(JOINT_NAMES), "joints (inputs and outputs)",
+          kind=Parameter.Type.STRING_ARRAY),
+    Param("mode", "", "AIMOLE mode; empty for the library default"),
+    Param("seed", 0, "AIMOLE seed", 0),
+    optional_array("torque_limits", "symmetric limit per joint [N m]; unset for none"),
+    optional_array("link_lengths", "link lengths [m] for the needle-tip error; unset: the "
+                   "task's arm"),
+    Param("trials_per_reference", 0, "observed trials after which a reference is done (no "
+          "further input); 0 for no limit", 0),
+)
+
+
+def learner_config(values: dict) -> LearnerConfig:
+    """The :class:`LearnerConfig` of the node's parameter values (checked).
+
+    Parameters
+    ----------
+    values : dict
+        Parameter values by name (see :data:`PARAMETERS`).
+
+    Returns
+    -------
+    LearnerConfig
+    """
+    joints, limits = tuple(values["joint_names"]), [float(v) for v in values["torque_limits"]]
+    if len(limits) not in (0, len(joints)) or any(v <= 0.0 for v in limits):
+        raise ValueError(f"torque_limits {limits} must be one positive value per joint or empty")
+    return LearnerConfig(mode=values["mode"] or None, seed=int(values["seed"]),
+                         input_limits=(tuple(-v for v in limits), tuple(limits)) if limits else None,
+                         input_names=joints)
+
+
+def check_trial(trial: TrialData, reference: Reference | None, expected_index: int) -> None:
+    """Raise :class:`MessageError` unless ``trial`` is the next trial of ``reference``.
+
+    Parameters
+    ----------
+    trial : TrialData
+        The decoded trial result.
+    reference : Reference or None
+        The reference being learned (None before the first).
+    expected_index : int
+        The trial index the learner waits for.
+    """
+    if reference is None:
+        raise MessageError("no reference received yet")
+    if trial.reference_name != reference.name:
+        raise MessageError(f"result is for reference {trial.reference_name!r}, learning "
+                           f"{reference.name!r}")
+    if trial.trial_index != expected_index:
+        raise MessageError(f"trial index {trial.trial_index} out of sequence, expected "
+                           f"{expected_index}")
+    if trial.num_samples != reference.num_samples or trial.sample_time != reference.sample_time:
+        raise MessageError(f"result has {trial.num_samples} samples at {trial.sample_time} s, "
+                           f"reference {reference.num_samples} at {reference.sample_time} s")
 
 
 class LearnerNode(Node):
@@ -68,171 +105,101 @@ class LearnerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        self.declare_parameter("joint_names", ["joint1", "joint2"])
-        self.declare_parameter("mode", "")
-        self.declare_parameter("seed", 0)
-        limits = declare_optional_floats(self, "torque_limits")
-        link_lengths = declare_optional_floats(self, "link_lengths")
-        self.declare_parameter("trials_per_reference", 0)
-        self._joint_names = tuple(self.get_parameter("joint_names").value)
+        values = declare_parameters(self, PARAMETERS)
+        self._config = learner_config(values)
+        self._joint_names = self._config.input_names
         self._state_names = tuple(joint_state_names(self._joint_names))
         self._output_matrix = joint_output_matrix(self._joint_names)
-        mode = self.get_parameter("mode").value
-        if len(limits) not in (0, len(self._joint_names)) or any(v <= 0.0 for v in limits):
-            raise ValueError(f"torque_limits {limits} must be one positive value per joint or empty")
-        self._config = LearnerConfig(
-            mode=mode or None,
-            seed=int(self.get_parameter("seed").value),
-            input_limits=None if not limits else (tuple(-v for v in limits), tuple(limits)),
-            input_names=self._joint_names,
-        )
-        self._arm = ArmSpec(link_lengths=tuple(link_lengths)) if link_lengths else ArmSpec()
-        self._trials_per_reference = int(self.get_parameter("trials_per_reference").value)
-
+        lengths = values["link_lengths"]
+        self._arm = ArmSpec(link_lengths=tuple(lengths)) if lengths else ArmSpec()
+        self._trials_per_reference = int(values["trials_per_reference"])
         self._reference: Reference | None = None
         self._learner: AIMOLE | None = None
         self._pending_input: InputTrajectoryData | None = None
 
-        self._input_pub = self.create_publisher(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_QOS)
-        self._progress_pub = self.create_publisher(LearningProgress, topics.PROGRESS, topics.PROGRESS_QOS)
-        config_pub = self.create_publisher(String, topics.LEARNER_CONFIG, topics.LATCHED_QOS)
-        config_pub.publish(learner_config_to_msg(self._config))
-        self._config_pub = config_pub  # kept alive: transient-local needs the publisher
-        self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference, topics.LATCHED_QOS)
-        self.create_subscription(TrialResult, topics.TRIAL_RESULT, self._on_trial_result, topics.RESULT_QOS)
-        self.get_logger().info(
-            f"learner ready: joints {list(self._joint_names)}, mode {self._config.mode or 'default'}, "
-            f"seed {self._config.seed}, torque limits {limits or 'none'}"
-        )
+        self._input_pub = self.create_publisher(InputTrajectory, topics.INPUT_TRAJECTORY,
+                                                topics.LATCHED_QOS)
+        self._progress_pub = self.create_publisher(LearningProgress, topics.PROGRESS,
+                                                   topics.PROGRESS_QOS)
+        # Kept as an attribute: transient-local delivery needs the publisher alive.
+        self._config_pub = self.create_publisher(String, topics.LEARNER_CONFIG, topics.LATCHED_QOS)
+        self._config_pub.publish(learner_config_to_msg(self._config))
+        self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,
+                                 topics.LATCHED_QOS)
+        self.create_subscription(TrialResult, topics.TRIAL_RESULT, self._on_trial_result,
+                                 topics.RESULT_QOS)
+        self.get_logger().info(f"learner ready: {self._config}")
 
-    # ----------------------------------------------------------------------------------------
     def _on_reference(self, msg: JointTrajectory) -> None:
         try:
-            reference = reference_from_msg(msg, self._joint_names)
-        except MessageError as error:
+            self._start(reference_from_msg(msg, self._joint_names))
+        except ValueError as error:  # MessageError, or a reference AIMOLE cannot use
             self.get_logger().error(f"rejected reference: {error}")
-            return
-        if self._reference is not None and reference.name == self._reference.name:
-            if not (
-                reference.sample_time == self._reference.sample_time
-                and np.array_equal(reference.positions, self._reference.positions)
-            ):
-                self.get_logger().error(
-                    f"rejected reference {reference.name!r}: it differs from the one being "
-                    "learned under that name (a new motion needs a new name)"
-                )
-            return  # the same reference again (e.g. re-delivered): nothing to do
-        try:
-            learner = AIMOLE(
-                reference.positions,
-                self._output_matrix,
-                reference.sample_time,
-                input_limits=self._config.limits_array(),
-                mode=self._config.mode,
-                seed=self._config.seed,
-            )
-        except ValueError as error:  # a well-formed message the algorithm still cannot use
-            self.get_logger().error(f"rejected reference {reference.name!r}: {error}")
-            return
-        self._learner, self._reference = learner, reference
-        self.get_logger().info(
-            f"new reference {reference.name!r}: {reference.num_samples} samples at "
-            f"{reference.sample_time} s, mode {self._learner.mode}"
-        )
-        self._publish_input(0, self._learner.next_input())
 
     def _on_trial_result(self, msg: TrialResult) -> None:
         try:
-            trial = self._check_trial(msg)
-        except MessageError as error:
-            self.get_logger().error(f"rejected trial result: {error}")
-            return
-        if trial.aborted:
-            self.get_logger().warning(
-                f"trial {trial.trial_index} of {trial.reference_name!r} was aborted "
-                f"({trial.abort_reason}); not learning from it"
-            )
-            return
-        started = time.perf_counter()
-        try:
-            self._learner.observe(np.array(trial.inputs), np.array(trial.states))
+            self._learn(trial_result_from_msg(msg, self._joint_names, self._state_names))
         except ValueError as error:  # observe() leaves the learner unchanged on bad data
             self.get_logger().error(f"rejected trial result: {error}")
+
+    def _start(self, reference: Reference) -> None:
+        """Start learning a new reference (the same one again is ignored)."""
+        if self._reference is not None and reference.name == self._reference.name:
+            if not (reference.sample_time == self._reference.sample_time
+                    and np.array_equal(reference.positions, self._reference.positions)):
+                raise MessageError(f"{reference.name!r} differs from the reference being learned "
+                                   "under that name (a new motion needs a new name)")
+            return  # re-delivered
+        self._learner = AIMOLE(reference.positions, self._output_matrix, reference.sample_time,
+                               input_limits=self._config.limits_array(), mode=self._config.mode,
+                               seed=self._config.seed)
+        self._reference = reference
+        self.get_logger().info(f"new reference {reference.name!r}: {reference.num_samples} "
+                               f"samples at {reference.sample_time} s, mode {self._learner.mode}")
+        self._publish_input(0, self._learner.next_input())
+
+    def _learn(self, trial: TrialData) -> None:
+        """Observe one trial, report progress and publish the next input."""
+        check_trial(trial, self._reference, self._learner.num_trials if self._learner else 0)
+        if trial.aborted:
+            self.get_logger().warning(f"trial {trial.trial_index} of {trial.reference_name!r} "
+                                      f"aborted ({trial.abort_reason}); not learning from it")
             return
+        if self._pending_input is not None and not np.array_equal(trial.inputs,
+                                                                  self._pending_input.inputs):
+            # observe() allows it, but on this rig it means the trial manager altered the input.
+            self.get_logger().warning(f"trial {trial.trial_index} applied another input than sent")
+        started = time.perf_counter()
+        self._learner.observe(np.array(trial.inputs), np.array(trial.states))
         self._pending_input = None
         done = 0 < self._trials_per_reference <= self._learner.num_trials
-        if not done:
-            next_input = self._learner.next_input()
-        compute_time = time.perf_counter() - started
-        rms_mm, max_mm = tip_error_mm(
-            self._reference.positions, trial.states[1:] @ self._output_matrix.T, self._arm)
+        next_input = None if done else self._learner.next_input()
+        rms_mm, max_mm = tip_error_mm(self._reference.positions,
+                                      trial.states[1:] @ self._output_matrix.T, self._arm)
         progress = LearningProgress(
-            trial_index=trial.trial_index,
-            reference_name=trial.reference_name,
-            normalized_error=float(self._learner.normalized_errors[-1]),
-            tip_rms_mm=rms_mm,
-            tip_max_mm=max_mm,
-            compute_time=compute_time,
-            mode=self._learner.mode,
-            phase=PHASE_CODES["done"] if done else PHASE_CODES[self._learner.phase],
-        )
+            trial_index=trial.trial_index, reference_name=trial.reference_name,
+            normalized_error=float(self._learner.normalized_errors[-1]), tip_rms_mm=rms_mm,
+            tip_max_mm=max_mm, compute_time=time.perf_counter() - started, mode=self._learner.mode,
+            phase=PHASE_CODES["done"] if done else PHASE_CODES[self._learner.phase])
         progress.header.stamp = self.get_clock().now().to_msg()
         self._progress_pub.publish(progress)
         self.get_logger().info(
-            f"{trial.reference_name} trial {trial.trial_index}: eps {progress.normalized_error:.4f}, "
-            f"tip rms {rms_mm:.3f} mm max {max_mm:.3f} mm, {compute_time:.2f} s"
-        )
-        if not done:
+            f"{trial.reference_name} trial {trial.trial_index}: eps {progress.normalized_error:.4f}"
+            f", tip rms {rms_mm:.3f} mm max {max_mm:.3f} mm, {progress.compute_time:.2f} s")
+        if next_input is not None:
             self._publish_input(trial.trial_index + 1, next_input)
 
-    def _check_trial(self, msg: TrialResult) -> TrialData:
-        """Decode a trial result and check it belongs to the trial the learner waits for."""
-        trial = trial_result_from_msg(msg, self._joint_names, self._state_names)
-        if self._reference is None or self._learner is None:
-            raise MessageError("no reference received yet")
-        if trial.reference_name != self._reference.name:
-            raise MessageError(
-                f"result is for reference {trial.reference_name!r}, learning {self._reference.name!r}"
-            )
-        expected = self._learner.num_trials
-        if trial.trial_index != expected:
-            raise MessageError(f"trial index {trial.trial_index} out of sequence, expected {expected}")
-        if trial.num_samples != self._reference.num_samples:
-            raise MessageError(
-                f"result has {trial.num_samples} samples, reference has {self._reference.num_samples}"
-            )
-        if trial.sample_time != self._reference.sample_time:
-            raise MessageError(
-                f"result sample time {trial.sample_time} differs from the reference's "
-                f"{self._reference.sample_time}"
-            )
-        if not trial.aborted and self._pending_input is not None and not np.array_equal(
-            trial.inputs, self._pending_input.inputs
-        ):
-            # Learning from an input other than the one sent is allowed by observe(), but on
-            # this rig it means the trial manager altered the input: say so.
-            self.get_logger().warning(
-                f"trial {trial.trial_index} applied an input that differs from the one sent"
-            )
-        return trial
-
     def _publish_input(self, trial_index: int, inputs: np.ndarray) -> None:
-        data = InputTrajectoryData(
-            trial_index=trial_index,
-            reference_name=self._reference.name,
-            input_names=self._joint_names,
-            sample_time=self._reference.sample_time,
-            inputs=inputs,
-            mode=self._learner.mode,
-            phase=PHASE_CODES[self._learner.phase],
-        )
-        self._pending_input = data
-        self._input_pub.publish(input_trajectory_to_msg(data, self.get_clock().now().to_msg()))
+        self._pending_input = InputTrajectoryData(
+            trial_index, self._reference.name, self._joint_names, self._reference.sample_time,
+            inputs, self._learner.mode, PHASE_CODES[self._learner.phase])
+        self._input_pub.publish(input_trajectory_to_msg(self._pending_input,
+                                                        self.get_clock().now().to_msg()))
 
 
 def main(args: list[str] | None = None) -> None:
     """Run the learner node until shut down (Ctrl-C / SIGINT / SIGTERM)."""
-    rclpy.init(args=node_arguments("learner", __doc__, args))
+    rclpy.init(args=node_arguments(NODE_NAME, __doc__, args, PARAMETERS))
     node = None
     try:
         node = LearnerNode()
@@ -240,7 +207,7 @@ def main(args: list[str] | None = None) -> None:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as error:
-        print(f"learner: invalid parameter: {error}", file=sys.stderr)
+        print(f"{NODE_NAME}: invalid parameter: {error}", file=sys.stderr)
         raise SystemExit(2) from None
     finally:
         if node is not None:

@@ -10,18 +10,44 @@ import rclpy
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
+from aimole_ros.parameters import Param
 
-def node_arguments(prog: str, description: str, args: Sequence[str] | None) -> list[str]:
-    """Answer ``--help`` (usage and the node's documentation, exit 0) before ROS starts.
+
+def parameter_help(params: Sequence[Param]) -> str:
+    """One line per parameter: name, default, description and range (for ``--help``).
+
+    Parameters
+    ----------
+    params : sequence of Param
+        The node's parameters.
+
+    Returns
+    -------
+    str
+        The lines, joined.
+    """
+    lines = []
+    for p in params:
+        bounds = "" if p.low is None and p.high is None else f" [{p.low}, {p.high}]"
+        default = "unset" if p.default is None else repr(p.default)
+        lines.append(f"  {p.name} ({default}){bounds}: {p.description}")
+    return "\n".join(lines)
+
+
+def node_arguments(prog: str, description: str, args: Sequence[str] | None,
+                   params: Sequence[Param] = ()) -> list[str]:
+    """Answer ``--help`` (usage, the node's documentation and parameters, exit 0) before ROS.
 
     Parameters
     ----------
     prog : str
         Executable name shown in the usage line.
     description : str
-        The node's documentation (its module docstring: topics and parameters).
+        The node's documentation (its module docstring: topics and behaviour).
     args : sequence of str or None
         Full argument vector including the program name; ``sys.argv`` if None.
+    params : sequence of Param
+        The node's parameters, listed after the description.
 
     Returns
     -------
@@ -29,11 +55,10 @@ def node_arguments(prog: str, description: str, args: Sequence[str] | None) -> l
         The argument vector to hand to ``rclpy.init`` (ROS arguments untouched).
     """
     argv = list(sys.argv if args is None else args)
-    parser = argparse.ArgumentParser(
-        prog=prog, description=description,
-        epilog="ROS parameters are set with --ros-args -p name:=value "
-               "or --ros-args --params-file FILE.",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+    epilog = ("ROS parameters (set with --ros-args -p name:=value or --params-file FILE):\n"
+              + parameter_help(params)) if params else None
+    parser = argparse.ArgumentParser(prog=prog, description=description, epilog=epilog,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.parse_args(remove_ros_args(argv)[1:])
     return argv
 
@@ -44,6 +69,13 @@ def spin_until_shutdown(node: Node, period: float = 0.2) -> None:
     A bounded wait instead of ``rclpy.spin``: rclpy 7.1's SIGTERM handler shuts the context down
     from another thread and the blocked wait can miss the wake-up; re-checking the context every
     ``period`` seconds makes shutdown certain.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node to spin.
+    period : float
+        Longest wait per spin [s].
     """
     while rclpy.ok(context=node.context):
         rclpy.spin_once(node, timeout_sec=period)

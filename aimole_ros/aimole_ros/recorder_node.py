@@ -10,11 +10,6 @@ The bag (:class:`aimole_ros.bag.BagWriter`) closes its current ``.mcap`` file af
 ``/aimole/trial_result`` and every ``split_period`` seconds, so a recorder killed at any time
 leaves a bag whose files are all complete and hold every completed trial. SIGINT and SIGTERM
 close it cleanly.
-
-Parameters
-----------
-bag_dir : string        directory to create for the bag (default ``aimole_bag_<UTC time>``)
-split_period : double   [s] longest time a message waits in the open file (30)
 """
 
 from __future__ import annotations
@@ -89,7 +84,7 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Record until SIGINT or SIGTERM, then close the bag."""
-    rclpy.init(args=node_arguments("recorder", __doc__, args))
+    rclpy.init(args=node_arguments(NODE_NAME, __doc__, args, PARAMETERS))
     node = RecorderNode()
     try:
         spin_until_shutdown(node)

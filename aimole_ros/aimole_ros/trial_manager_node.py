@@ -25,24 +25,6 @@ Before the first trial it waits until the simulator/arm, the learner and (if
 ``recorder_node`` is set) the recorder are matched, because DDS discovery is not instant and a
 publisher's first messages would otherwise be lost.
 
-Parameters
-----------
-references : string[]             reference motions (``scara_task.reference_motions``), unset: all
-trials_per_reference : int        trials per reference, probes included (15)
-duration : double                 trial length [s], 0 for the motions' own length
-sample_time : double              [s] (0.01)
-timing : string                   ``lockstep`` or ``realtime``
-joint_names : string[]            joints, in the command order of the effort controller
-torque_limits : double[]          [N m] per joint; unset: the simulated arm's
-joint_lower_limits, joint_upper_limits : double[]   allowed joint range [rad]; unset: end stops
-tracking_error_margin : double    [rad] tolerated beyond the reference's excursion (0.5)
-robot_timeout : double            [s] longest silence of the arm (joint states, reset) (2)
-learner_timeout : double          [s] longest wait for an input trajectory (600; a killed
-                                  learner is noticed sooner, when DDS drops its publisher)
-startup_timeout : double          [s] longest wait for the peers before the first trial (30)
-reset_service : string            ``std_srvs/Trigger`` that homes the arm (``/scara/reset``)
-recorder_node : string            node that must record every topic first ("" = do not wait)
-
 Exit code of :func:`main`: 0 all trials done, 1 a trial was aborted (or the node was
 interrupted), 2 the peers never appeared, 3 a parameter is invalid.
 """
@@ -61,8 +43,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from scara_task import JOINT_NAMES, REFERENCE_NAMES, ArmSpec, check_reference, reference_motions
 from sensor_msgs.msg import JointState
-from scara_task import ArmSpec, check_reference, reference_motions
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -81,7 +63,7 @@ from aimole_ros.conversions import (
     trial_result_to_msg,
 )
 from aimole_ros.node_main import node_arguments
-from aimole_ros.parameters import declare_optional_array, declare_optional_floats
+from aimole_ros.parameters import Param, declare_parameters
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
 
 NODE_NAME = "trial_manager"
@@ -95,6 +77,58 @@ EXIT_BAD_PARAMETERS = 3
 # How long the learner may be absent from the graph before it counts as gone [s]: a short
 # gap is discovery noise, a longer one a dead process.
 _LEARNER_GONE_GRACE_S = 2.0
+_ARM = ArmSpec()
+_STRINGS = Parameter.Type.STRING_ARRAY
+PARAMETERS = (
+    Param("references", list(REFERENCE_NAMES), "reference motions (scara_task.reference_motions)",
+          kind=_STRINGS),
+    Param("trials_per_reference", 15, "trials per reference, probes included", 1),
+    Param("duration", 0.0, "trial length [s], 0 for the motions' own length", 0.0),
+    Param("sample_time", 0.01, "sample time [s]", 1e-4, 1.0),
+    Param("timing", "lockstep", "lockstep (simulator) or realtime (hardware)"),
+    Param("joint_names", list(JOINT_NAMES), "joints, in the effort controller's command order",
+          kind=_STRINGS),
+    Param("torque_limits", list(_ARM.torque_limits), "largest torque per joint [N m]"),
+    Param("joint_lower_limits", list(_ARM.joint_lower), "allowed joint range, low end [rad]"),
+    Param("joint_upper_limits", list(_ARM.joint_upper), "allowed joint range, high end [rad]"),
+    Param("tracking_error_margin", 0.5, "tolerated beyond the reference's excursion [rad]", 1e-6),
+    Param("robot_timeout", 2.0, "longest silence of the arm (joint states, reset) [s]", 0.01),
+    Param("learner_timeout", 600.0, "longest wait for an input trajectory [s]; a killed learner "
+          "is noticed sooner, when DDS drops its publisher", 0.01),
+    Param("startup_timeout", 30.0, "longest wait for the peers before the first trial [s]", 0.0),
+    Param("reset_service", topics.RESET_SERVICE, "std_srvs/Trigger that homes the arm"),
+    Param("recorder_node", "", "node that must record every topic first (empty: do not wait)"),
+)
+
+
+def experiment_references(names: list[str], sample_time: float, duration: float,
+                          joint_names: tuple[str, ...], limits: SafetyLimits) -> list[Reference]:
+    """The named reference motions for this experiment, checked against the joint range.
+
+    Parameters
+    ----------
+    names : list of str
+        Reference motion names (:data:`scara_task.REFERENCE_NAMES`).
+    sample_time : float
+        Sample time [s].
+    duration : float
+        Trial length [s]; 0 for the motions' own length.
+    joint_names : tuple of str
+        Output joint names.
+    limits : SafetyLimits
+        Joint range the references must stay in.
+
+    Returns
+    -------
+    list of Reference
+    """
+    motions = reference_motions(sample_time, duration if duration > 0.0 else None)
+    unknown = [name for name in names if name not in motions]
+    if unknown:
+        raise ValueError(f"unknown references {unknown}; known: {sorted(motions)}")
+    arm = ArmSpec(joint_lower=tuple(limits.joint_lower), joint_upper=tuple(limits.joint_upper))
+    return [Reference(name, joint_names, sample_time, check_reference(motions[name], arm, name))
+            for name in names]
 
 
 class TrialAborted(Exception):
@@ -106,52 +140,25 @@ class TrialManagerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        defaults = ArmSpec()
-        wanted = declare_optional_array(self, "references", Parameter.Type.STRING_ARRAY)
-        self.declare_parameter("trials_per_reference", 15)
-        self.declare_parameter("duration", 0.0)
-        self.declare_parameter("sample_time", 0.01)
-        self.declare_parameter("timing", "lockstep")
-        self.declare_parameter("joint_names", ["joint1", "joint2"])
-        torque_limits = declare_optional_floats(self, "torque_limits") or list(defaults.torque_limits)
-        joint_lower = declare_optional_floats(self, "joint_lower_limits") or list(defaults.joint_lower)
-        joint_upper = declare_optional_floats(self, "joint_upper_limits") or list(defaults.joint_upper)
-        self.declare_parameter("tracking_error_margin", 0.5)
-        self.declare_parameter("robot_timeout", 2.0)
-        self.declare_parameter("learner_timeout", 600.0)
-        self.declare_parameter("startup_timeout", 30.0)
-        self.declare_parameter("reset_service", topics.RESET_SERVICE)
-        self.declare_parameter("recorder_node", "")
-
-        self._joint_names = tuple(self.get_parameter("joint_names").value)
+        values = declare_parameters(self, PARAMETERS)
+        self._joint_names = tuple(values["joint_names"])
         self._state_names = tuple(joint_state_names(self._joint_names))
         self._limits = SafetyLimits(
-            self._joint_names,
-            np.array(torque_limits),
-            np.array(joint_lower),
-            np.array(joint_upper),
-            float(self.get_parameter("tracking_error_margin").value),
-        )
-        self._timing = self.get_parameter("timing").value
+            self._joint_names, np.array(values["torque_limits"]),
+            np.array(values["joint_lower_limits"]), np.array(values["joint_upper_limits"]),
+            float(values["tracking_error_margin"]))
+        self._timing = values["timing"]
         if self._timing not in TIMING_MODES:
             raise ValueError(f"timing {self._timing!r} must be one of {TIMING_MODES}")
-        self._trials = int(self.get_parameter("trials_per_reference").value)
-        if self._trials < 1:
-            raise ValueError(f"trials_per_reference {self._trials} must be at least 1")
-        self._sample_time = float(self.get_parameter("sample_time").value)
-        duration = float(self.get_parameter("duration").value)
-        motions = reference_motions(self._sample_time, duration if duration > 0.0 else None)
-        wanted = wanted or list(motions)
-        unknown = [name for name in wanted if name not in motions]
-        if unknown:
-            raise ValueError(f"unknown references {unknown}; known: {sorted(motions)}")
-        self._references = [
-            Reference(name, self._joint_names, self._sample_time, motions[name]) for name in wanted
-        ]
-        self._robot_timeout = float(self.get_parameter("robot_timeout").value)
-        self._learner_timeout = float(self.get_parameter("learner_timeout").value)
-        self._startup_timeout = float(self.get_parameter("startup_timeout").value)
-        self._recorder_node = self.get_parameter("recorder_node").value
+        self._trials = int(values["trials_per_reference"])
+        self._sample_time = float(values["sample_time"])
+        self._references = experiment_references(
+            list(values["references"]), self._sample_time, float(values["duration"]),
+            self._joint_names, self._limits)
+        self._robot_timeout = float(values["robot_timeout"])
+        self._learner_timeout = float(values["learner_timeout"])
+        self._startup_timeout = float(values["startup_timeout"])
+        self._recorder_node = values["recorder_node"]
 
         self._received_states: list[np.ndarray] = []  # joint states since the last reset
         self._inputs: dict[tuple[str, int], InputTrajectoryData] = {}
@@ -168,7 +175,7 @@ class TrialManagerNode(Node):
             InputTrajectory, topics.INPUT_TRAJECTORY, self._on_input, topics.LATCHED_QOS
         )
         self.create_subscription(LearningProgress, topics.PROGRESS, self._on_progress, topics.PROGRESS_QOS)
-        self._reset_client = self.create_client(Trigger, self.get_parameter("reset_service").value)
+        self._reset_client = self.create_client(Trigger, values["reset_service"])
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self)
 
@@ -412,7 +419,7 @@ def main(args: list[str] | None = None) -> None:
     rclpy's own signal handlers are off: they would shut the context down before zero torque
     and the aborted trial result could be sent. SIGINT and SIGTERM raise ``KeyboardInterrupt``.
     """
-    rclpy.init(args=node_arguments("trial_manager", __doc__, args),
+    rclpy.init(args=node_arguments(NODE_NAME, __doc__, args, PARAMETERS),
                signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGTERM, _interrupt)
     code = EXIT_ABORTED
