@@ -42,8 +42,6 @@ from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from scara_task import JOINT_NAMES, REFERENCE_NAMES, ArmSpec, check_reference, reference_motions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -63,7 +61,8 @@ from aimole_ros.conversions import (
     trial_result_to_msg,
 )
 from aimole_ros.node_main import node_arguments
-from aimole_ros.parameters import Param, declare_parameters
+from aimole_ros.parameters import declare_parameters
+from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
 
 NODE_NAME = "trial_manager"
@@ -77,59 +76,6 @@ EXIT_BAD_PARAMETERS = 3
 # How long the learner may be absent from the graph before it counts as gone [s]: a short
 # gap is discovery noise, a longer one a dead process.
 _LEARNER_GONE_GRACE_S = 2.0
-_ARM = ArmSpec()
-_STRINGS = Parameter.Type.STRING_ARRAY
-PARAMETERS = (
-    Param("references", list(REFERENCE_NAMES), "reference motions (scara_task.reference_motions)",
-          kind=_STRINGS),
-    Param("trials_per_reference", 15, "trials per reference, probes included", 1),
-    Param("duration", 0.0, "trial length [s], 0 for the motions' own length", 0.0),
-    Param("sample_time", 0.01, "sample time [s]", 1e-4, 1.0),
-    Param("timing", "lockstep", "lockstep (simulator) or realtime (hardware)"),
-    Param("joint_names", list(JOINT_NAMES), "joints, in the effort controller's command order",
-          kind=_STRINGS),
-    Param("torque_limits", list(_ARM.torque_limits), "largest torque per joint [N m]"),
-    Param("joint_lower_limits", list(_ARM.joint_lower), "allowed joint range, low end [rad]"),
-    Param("joint_upper_limits", list(_ARM.joint_upper), "allowed joint range, high end [rad]"),
-    Param("tracking_error_margin", 0.5, "tolerated beyond the reference's excursion [rad]", 1e-6),
-    Param("robot_timeout", 2.0, "longest silence of the arm (joint states, reset) [s]", 0.01),
-    Param("learner_timeout", 600.0, "longest wait for an input trajectory [s]; a killed learner "
-          "is noticed sooner, when DDS drops its publisher", 0.01),
-    Param("startup_timeout", 30.0, "longest wait for the peers before the first trial [s]", 0.0),
-    Param("reset_service", topics.RESET_SERVICE, "std_srvs/Trigger that homes the arm"),
-    Param("recorder_node", "", "node that must record every topic first (empty: do not wait)"),
-)
-
-
-def experiment_references(names: list[str], sample_time: float, duration: float,
-                          joint_names: tuple[str, ...], limits: SafetyLimits) -> list[Reference]:
-    """The named reference motions for this experiment, checked against the joint range.
-
-    Parameters
-    ----------
-    names : list of str
-        Reference motion names (:data:`scara_task.REFERENCE_NAMES`).
-    sample_time : float
-        Sample time [s].
-    duration : float
-        Trial length [s]; 0 for the motions' own length.
-    joint_names : tuple of str
-        Output joint names.
-    limits : SafetyLimits
-        Joint range the references must stay in.
-
-    Returns
-    -------
-    list of Reference
-    """
-    motions = reference_motions(sample_time, duration if duration > 0.0 else None)
-    unknown = [name for name in names if name not in motions]
-    if unknown:
-        raise ValueError(f"unknown references {unknown}; known: {sorted(motions)}")
-    arm = ArmSpec(joint_lower=tuple(limits.joint_lower), joint_upper=tuple(limits.joint_upper))
-    return [Reference(name, joint_names, sample_time, check_reference(motions[name], arm, name))
-            for name in names]
-
 
 class TrialAborted(Exception):
     """A trial ended for safety; the message is the reason."""
@@ -192,23 +138,11 @@ class TrialManagerNode(Node):
     def _on_input(self, msg: InputTrajectory) -> None:
         try:
             data = input_trajectory_from_msg(msg, self._joint_names)
-            self._check_input(data)
+            check_input(data, self._references, self._trials)
         except MessageError as error:
             self.get_logger().error(f"rejected input trajectory: {error}")
             return
         self._inputs[(data.reference_name, data.trial_index)] = data
-
-    def _check_input(self, data: InputTrajectoryData) -> None:
-        reference = {ref.name: ref for ref in self._references}.get(data.reference_name)
-        if reference is None:
-            raise MessageError(f"input is for unknown reference {data.reference_name!r}")
-        if data.trial_index >= self._trials:
-            raise MessageError(f"trial index {data.trial_index} beyond the {self._trials} trials run")
-        if data.num_samples != reference.num_samples or data.sample_time != reference.sample_time:
-            raise MessageError(
-                f"input has {data.num_samples} samples at {data.sample_time} s, reference "
-                f"{reference.name!r} has {reference.num_samples} at {reference.sample_time} s"
-            )
 
     def _on_progress(self, msg: LearningProgress) -> None:
         self._progress.add((msg.reference_name, int(msg.trial_index)))

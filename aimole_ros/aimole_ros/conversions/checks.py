@@ -114,6 +114,21 @@ def _matrix_from_flat(flat: Sequence[float], rows: int, columns: int, what: str)
     return values.reshape(rows, columns)
 
 
+def _named_matrix(flat: Sequence[float], rows: int, sent: Sequence[str],
+                  wanted: Sequence[str] | None, what: str) -> tuple[tuple[str, ...], np.ndarray]:
+    """Decode a flat time-major ``float64[]`` with its channel names, in the ``wanted`` order."""
+    names = _check_names(sent, f"{what} names")
+    values = _matrix_from_flat(flat, rows, len(names), what)
+    wanted = names if wanted is None else list(wanted)
+    return tuple(wanted), reorder_columns(values, names, wanted, f"{what} names")
+
+
+def _freeze(obj: object, **fields: object) -> None:
+    """Store checked values on a frozen dataclass."""
+    for name, value in fields.items():
+        object.__setattr__(obj, name, value)
+
+
 def _check_matrix(values: np.ndarray, rows: int | None, columns: int, what: str) -> np.ndarray:
     values = np.array(values, dtype=np.float64)
     if values.ndim != 2 or values.shape[1] != columns or (rows is not None and values.shape[0] != rows):

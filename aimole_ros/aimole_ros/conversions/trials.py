@@ -8,10 +8,11 @@ from typing import Sequence
 import numpy as np
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from builtin_interfaces.msg import Time
+from std_msgs.msg import Header
 
 from .checks import (MessageError, _check_index, _check_matrix, _check_names,
-                     _check_reference_name, _check_sample_time, _matrix_from_flat,
-                     _to_float_array, reorder_columns)
+                     _check_reference_name, _check_sample_time, _freeze, _named_matrix,
+                     _to_float_array)
 
 #: ``LearningProgress.PHASE_*`` / ``InputTrajectory.phase`` for the learner's phase strings.
 PHASE_CODES = {
@@ -19,6 +20,10 @@ PHASE_CODES = {
     "learning": LearningProgress.PHASE_LEARNING,
     "done": LearningProgress.PHASE_DONE,
 }
+
+
+def _header(stamp: Time | None) -> Header:
+    return Header() if stamp is None else Header(stamp=stamp)
 
 
 @dataclass(frozen=True)
@@ -52,16 +57,13 @@ class InputTrajectoryData:
     phase: int
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "trial_index", _check_index(self.trial_index))
-        object.__setattr__(self, "reference_name", _check_reference_name(self.reference_name))
-        object.__setattr__(self, "input_names", tuple(_check_names(self.input_names, "input names")))
-        object.__setattr__(self, "sample_time", _check_sample_time(self.sample_time))
-        object.__setattr__(
-            self, "inputs", _check_matrix(self.inputs, None, len(self.input_names), "input trajectory")
-        )
+        names = tuple(_check_names(self.input_names, "input names"))
         if int(self.phase) not in PHASE_CODES.values():
             raise MessageError(f"phase {self.phase} is not one of {sorted(PHASE_CODES.values())}")
-        object.__setattr__(self, "phase", int(self.phase))
+        _freeze(self, trial_index=_check_index(self.trial_index),
+                reference_name=_check_reference_name(self.reference_name), input_names=names,
+                sample_time=_check_sample_time(self.sample_time), phase=int(self.phase),
+                inputs=_check_matrix(self.inputs, None, len(names), "input trajectory"))
 
     @property
     def num_samples(self) -> int:
@@ -69,30 +71,36 @@ class InputTrajectoryData:
         return self.inputs.shape[0]
 
 
-def input_trajectory_to_msg(data: InputTrajectoryData, stamp: Time | None = None) -> InputTrajectory:
-    """Encode an :class:`InputTrajectoryData` as an ``aimole_msgs/InputTrajectory``."""
-    msg = InputTrajectory()
-    if stamp is not None:
-        msg.header.stamp = stamp
-    msg.trial_index = data.trial_index
-    msg.reference_name = data.reference_name
-    msg.input_names = list(data.input_names)
-    msg.sample_time = data.sample_time
-    msg.num_samples = data.num_samples
-    msg.data = _to_float_array(data.inputs)
-    msg.mode = data.mode
-    msg.phase = data.phase
-    return msg
+def input_trajectory_to_msg(data: InputTrajectoryData, stamp: Time | None = None
+                            ) -> InputTrajectory:
+    """Encode an :class:`InputTrajectoryData` as an ``aimole_msgs/InputTrajectory``.
+
+    Parameters
+    ----------
+    data : InputTrajectoryData
+        The input to send.
+    stamp : builtin_interfaces.msg.Time, optional
+        Header time stamp.
+
+    Returns
+    -------
+    aimole_msgs.msg.InputTrajectory
+    """
+    return InputTrajectory(
+        header=_header(stamp), trial_index=data.trial_index, reference_name=data.reference_name,
+        input_names=list(data.input_names), sample_time=data.sample_time,
+        num_samples=data.num_samples, data=_to_float_array(data.inputs), mode=data.mode,
+        phase=data.phase)
 
 
-def input_trajectory_from_msg(
-    msg: InputTrajectory, input_names: Sequence[str] | None = None
-) -> InputTrajectoryData:
+def input_trajectory_from_msg(msg: InputTrajectory, input_names: Sequence[str] | None = None
+                              ) -> InputTrajectoryData:
     """Decode and check an ``InputTrajectory``.
 
     Parameters
     ----------
     msg : aimole_msgs.msg.InputTrajectory
+        The received message.
     input_names : sequence of str, optional
         Input order the receiver wants (matched by name). Default: as sent.
 
@@ -106,13 +114,9 @@ def input_trajectory_from_msg(
         If ``len(data) != num_samples * len(input_names)``, names do not match, a value is
         not finite, or the sample time is not positive.
     """
-    sent_names = _check_names(msg.input_names, "input names")
-    inputs = _matrix_from_flat(msg.data, msg.num_samples, len(sent_names), "input trajectory")
-    wanted = sent_names if input_names is None else list(input_names)
-    inputs = reorder_columns(inputs, sent_names, wanted, "input names")
-    return InputTrajectoryData(
-        msg.trial_index, msg.reference_name, tuple(wanted), msg.sample_time, inputs, msg.mode, msg.phase
-    )
+    names, inputs = _named_matrix(msg.data, msg.num_samples, msg.input_names, input_names, "input")
+    return InputTrajectoryData(msg.trial_index, msg.reference_name, names, msg.sample_time, inputs,
+                               msg.mode, msg.phase)
 
 
 @dataclass(frozen=True)
@@ -152,21 +156,17 @@ class TrialData:
     abort_reason: str = ""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "trial_index", _check_index(self.trial_index))
-        object.__setattr__(self, "reference_name", _check_reference_name(self.reference_name))
-        object.__setattr__(self, "sample_time", _check_sample_time(self.sample_time))
-        object.__setattr__(self, "input_names", tuple(_check_names(self.input_names, "input names")))
-        object.__setattr__(self, "state_names", tuple(_check_names(self.state_names, "state names")))
-        inputs = _check_matrix(self.inputs, None, len(self.input_names), "trial input")
-        object.__setattr__(self, "inputs", inputs)
-        object.__setattr__(
-            self,
-            "states",
-            _check_matrix(self.states, inputs.shape[0] + 1, len(self.state_names), "trial states"),
-        )
-        object.__setattr__(self, "aborted", bool(self.aborted))
+        inputs, states = self.input_names, self.state_names
+        inputs, states = tuple(_check_names(inputs, "input names")), tuple(
+            _check_names(states, "state names"))
+        u = _check_matrix(self.inputs, None, len(inputs), "trial input")
         if self.aborted and not self.abort_reason:
             raise MessageError("an aborted trial must state its abort reason")
+        _freeze(self, trial_index=_check_index(self.trial_index),
+                reference_name=_check_reference_name(self.reference_name),
+                sample_time=_check_sample_time(self.sample_time), input_names=inputs,
+                state_names=states, inputs=u, aborted=bool(self.aborted),
+                states=_check_matrix(self.states, u.shape[0] + 1, len(states), "trial states"))
 
     @property
     def num_samples(self) -> int:
@@ -175,33 +175,35 @@ class TrialData:
 
 
 def trial_result_to_msg(data: TrialData, stamp: Time | None = None) -> TrialResult:
-    """Encode a :class:`TrialData` as an ``aimole_msgs/TrialResult``."""
-    msg = TrialResult()
-    if stamp is not None:
-        msg.header.stamp = stamp
-    msg.trial_index = data.trial_index
-    msg.reference_name = data.reference_name
-    msg.sample_time = data.sample_time
-    msg.num_samples = data.num_samples
-    msg.input_names = list(data.input_names)
-    msg.input = _to_float_array(data.inputs)
-    msg.state_names = list(data.state_names)
-    msg.states = _to_float_array(data.states)
-    msg.aborted = data.aborted
-    msg.abort_reason = data.abort_reason
-    return msg
+    """Encode a :class:`TrialData` as an ``aimole_msgs/TrialResult``.
+
+    Parameters
+    ----------
+    data : TrialData
+        The trial to send.
+    stamp : builtin_interfaces.msg.Time, optional
+        Header time stamp.
+
+    Returns
+    -------
+    aimole_msgs.msg.TrialResult
+    """
+    return TrialResult(
+        header=_header(stamp), trial_index=data.trial_index, reference_name=data.reference_name,
+        sample_time=data.sample_time, num_samples=data.num_samples,
+        input_names=list(data.input_names), input=_to_float_array(data.inputs),
+        state_names=list(data.state_names), states=_to_float_array(data.states),
+        aborted=data.aborted, abort_reason=data.abort_reason)
 
 
-def trial_result_from_msg(
-    msg: TrialResult,
-    input_names: Sequence[str] | None = None,
-    state_names: Sequence[str] | None = None,
-) -> TrialData:
+def trial_result_from_msg(msg: TrialResult, input_names: Sequence[str] | None = None,
+                          state_names: Sequence[str] | None = None) -> TrialData:
     """Decode and check a ``TrialResult``.
 
     Parameters
     ----------
     msg : aimole_msgs.msg.TrialResult
+        The received message.
     input_names, state_names : sequence of str, optional
         Column orders the receiver wants (matched by name). Default: as sent.
 
@@ -215,22 +217,9 @@ def trial_result_from_msg(
         If ``len(input) != N * R``, ``len(states) != (N + 1) * M``, names do not match, or a
         value is not finite.
     """
-    sent_inputs = _check_names(msg.input_names, "input names")
-    sent_states = _check_names(msg.state_names, "state names")
-    inputs = _matrix_from_flat(msg.input, msg.num_samples, len(sent_inputs), "trial input")
-    states = _matrix_from_flat(msg.states, msg.num_samples + 1, len(sent_states), "trial states")
-    wanted_inputs = sent_inputs if input_names is None else list(input_names)
-    wanted_states = sent_states if state_names is None else list(state_names)
-    inputs = reorder_columns(inputs, sent_inputs, wanted_inputs, "input names")
-    states = reorder_columns(states, sent_states, wanted_states, "state names")
-    return TrialData(
-        msg.trial_index,
-        msg.reference_name,
-        msg.sample_time,
-        tuple(wanted_inputs),
-        inputs,
-        tuple(wanted_states),
-        states,
-        msg.aborted,
-        msg.abort_reason,
-    )
+    inputs = _named_matrix(msg.input, msg.num_samples, msg.input_names, input_names,
+                           "trial input")
+    states = _named_matrix(msg.states, msg.num_samples + 1, msg.state_names, state_names,
+                           "trial states")
+    return TrialData(msg.trial_index, msg.reference_name, msg.sample_time, *inputs, *states,
+                     msg.aborted, msg.abort_reason)
