@@ -141,7 +141,7 @@ def pd_type_ilc(plant, reference: np.ndarray, trials: int, gain: np.ndarray, gai
     Parameters
     ----------
     plant : object
-        ``run_trial``, ``output_matrix``, ``sample_time``.
+        Offers ``run_trial``, ``output_matrix`` and ``sample_time``.
     reference : ndarray, shape (N, O)
     trials : int
     gain : ndarray, shape (O,)

@@ -27,7 +27,6 @@ rosbags_typesys = pytest.importorskip("rosbags.typesys")
 
 from aimole_msgs.msg import LearningProgress  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from aimole_ros import conversions, topics  # noqa: E402
 from aimole_ros.bag import Bag, BagWriter, cdr_bytes, typestore  # noqa: E402

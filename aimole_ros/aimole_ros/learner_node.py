@@ -18,14 +18,11 @@ Aborted trials are logged and not learned from.
 
 from __future__ import annotations
 
-import sys
 import time
 
 import numpy as np
-import rclpy
 from aimole_core import AIMOLE
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from scara_task import JOINT_NAMES, ArmSpec, tip_error_mm
@@ -38,7 +35,7 @@ from aimole_ros.conversions import (PHASE_CODES, InputTrajectoryData, LearnerCon
                                     joint_output_matrix, joint_state_names,
                                     learner_config_to_msg, reference_from_msg,
                                     trial_result_from_msg)
-from aimole_ros.node_main import node_arguments, spin_until_shutdown
+from aimole_ros.node_main import run_node
 from aimole_ros.parameters import Param, declare_parameters, optional_array
 
 NODE_NAME = "learner"
@@ -199,20 +196,7 @@ class LearnerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Run the learner node until shut down (Ctrl-C / SIGINT / SIGTERM)."""
-    rclpy.init(args=node_arguments(NODE_NAME, __doc__, args, PARAMETERS))
-    node = None
-    try:
-        node = LearnerNode()
-        spin_until_shutdown(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as error:
-        print(f"{NODE_NAME}: invalid parameter: {error}", file=sys.stderr)
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(NODE_NAME, __doc__, args, PARAMETERS, LearnerNode)
 
 
 if __name__ == "__main__":

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import Sequence
+from typing import Callable, Sequence
 
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 
@@ -79,3 +80,47 @@ def spin_until_shutdown(node: Node, period: float = 0.2) -> None:
     """
     while rclpy.ok(context=node.context):
         rclpy.spin_once(node, timeout_sec=period)
+
+
+def run_node(name: str, description: str, args: Sequence[str] | None, params: Sequence[Param],
+             make_node: Callable[[], Node]) -> None:
+    """``main`` of a node that spins until SIGINT or SIGTERM.
+
+    A ``ValueError`` from the constructor (an invalid parameter) exits with code 2; a node with a
+    ``close()`` method is closed before it is destroyed, whatever ended the spin.
+
+    Parameters
+    ----------
+    name : str
+        Node and executable name.
+    description : str
+        The node's documentation for ``--help``.
+    args : sequence of str or None
+        Full argument vector; ``sys.argv`` if None.
+    params : sequence of Param
+        The node's parameters, for ``--help``.
+    make_node : callable
+        Builds the node (after ``rclpy.init``).
+    """
+    rclpy.init(args=node_arguments(name, description, args, params))
+    try:
+        node = make_node()
+    except (ValueError, KeyboardInterrupt) as error:
+        rclpy.try_shutdown()
+        if isinstance(error, KeyboardInterrupt):
+            return
+        print(f"{name}: invalid parameter: {error}", file=sys.stderr)
+        raise SystemExit(2) from None
+    try:
+        spin_until_shutdown(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except RuntimeError:
+        # SIGTERM shuts the context down from another thread, possibly inside a wait.
+        if rclpy.ok():
+            raise
+    finally:
+        if hasattr(node, "close"):
+            node.close()
+        node.destroy_node()
+        rclpy.try_shutdown()

@@ -18,14 +18,12 @@ import sys
 import time
 from datetime import datetime, timezone
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 from aimole_ros import topics
 from aimole_ros.bag import BagWriter, message_class
-from aimole_ros.node_main import node_arguments, spin_until_shutdown
+from aimole_ros.node_main import run_node
 from aimole_ros.parameters import Param, declare_parameters
 
 NODE_NAME = "recorder"
@@ -84,16 +82,7 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Record until SIGINT or SIGTERM, then close the bag."""
-    rclpy.init(args=node_arguments(NODE_NAME, __doc__, args, PARAMETERS))
-    node = RecorderNode()
-    try:
-        spin_until_shutdown(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(NODE_NAME, __doc__, args, PARAMETERS, RecorderNode)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ def as_finite_array(value: object, name: str, last_dim: int | None = None,
     value : array_like
         What the caller passed.
     name : str
-        Argument name used in the error message.
+        How the error message calls it.
     last_dim : int, optional
         Required length of the last axis.
     ndim : int, optional

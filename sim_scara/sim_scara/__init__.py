@@ -5,13 +5,13 @@ The pure part (everything importable from here) needs only numpy; the ROS node l
 reference motions, joint names, home pose) comes from :mod:`scara_task` and is re-exported.
 """
 
-from scara_task import (REFERENCE_NAMES, forward_kinematics, inverse_kinematics, reference_motions,
-                        tip_jacobian, workspace_radius)
+from scara_task import (HOME_POSE, JOINT_NAMES, REFERENCE_NAMES, forward_kinematics,
+                        inverse_kinematics, reference_motions, tip_jacobian, workspace_radius)
 
 from .arm import OUTPUT_MATRIX, ScaraArm
 from .dynamics import ArmDynamics, inverse_dynamics, kinetic_energy
 from .measurement import DEFAULT_ANGLE_NOISE
-from .params import HOME_POSE, JOINT_NAMES, STATE_NAMES, ScaraParams
+from .params import STATE_NAMES, ScaraParams
 from .references import reference_torques
 
 __all__ = [

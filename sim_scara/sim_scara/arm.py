@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scara_task import HOME_POSE
 from scara_task.validation import as_finite_array
 
 from .dynamics import ArmDynamics
 from .integration import rk4_zero_order_hold, substeps_for
 from .measurement import DEFAULT_ANGLE_NOISE, JointSensors
-from .params import HOME_POSE, ScaraParams
+from .params import ScaraParams
 
 #: Output matrix ``C = [I 0]``: the learner tracks the two joint angles.
 OUTPUT_MATRIX = np.hstack([np.eye(2), np.zeros((2, 2))])

@@ -16,7 +16,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from scara_task import HOME_POSE, JOINT_NAMES, ArmSpec
+from scara_task import ArmSpec
 
 _TASK = ArmSpec()  # geometry and limits: the task's values, shared with a real arm's controller
 

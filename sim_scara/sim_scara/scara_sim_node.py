@@ -48,13 +48,14 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
+from scara_task import HOME_POSE, JOINT_NAMES
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from .arm import ScaraArm
 from .measurement import DEFAULT_ANGLE_NOISE
-from .params import HOME_POSE, JOINT_NAMES, ScaraParams
+from .params import ScaraParams
 
 JOINT_STATES_TOPIC = "/joint_states"
 COMMAND_TOPIC = "/effort_controller/commands"

@@ -126,11 +126,11 @@ class TrialData:
     Attributes
     ----------
     trial_index : int
-        0-based trial index within the reference.
+        Which trial of the reference it was (counted from 0).
     reference_name : str
-        Reference tracked.
+        The reference the trial tracked.
     sample_time : float
-        Sample time [s].
+        Spacing of the samples [s].
     input_names : tuple of str
         Joint names of the input columns.
     inputs : ndarray, shape (N, R)
@@ -180,13 +180,14 @@ def trial_result_to_msg(data: TrialData, stamp: Time | None = None) -> TrialResu
     Parameters
     ----------
     data : TrialData
-        The trial to send.
+        What was applied and measured.
     stamp : builtin_interfaces.msg.Time, optional
-        Header time stamp.
+        When the trial ended (header stamp); unset if None.
 
     Returns
     -------
     aimole_msgs.msg.TrialResult
+        The message, trajectories flattened time-major.
     """
     return TrialResult(
         header=_header(stamp), trial_index=data.trial_index, reference_name=data.reference_name,
