@@ -145,7 +145,13 @@ class GPDynamicsModel:
         return self.use_gps(gps)
 
     def linear_part(self, regressors: np.ndarray) -> np.ndarray:
-        """The linear map's prediction of the targets at ``[x; u]`` rows, shape ``(K, M)``."""
+        """The linear map's prediction of the targets at ``[x; u]`` rows, shape ``(K, M)``.
+
+        Parameters
+        ----------
+        regressors : ndarray, shape (K, M + R)
+            Rows ``[x; u]``.
+        """
         return regressors @ self.linear_gain + self.linear_offset
 
     def linear_only(self) -> "GPDynamicsModel":
@@ -177,6 +183,11 @@ class GPDynamicsModel:
 
         Identical inputs give identical normalisation and centres, so the per-state weights and
         length scales are stacked once here for vectorised steps.
+
+        Parameters
+        ----------
+        gps : list of GaussianProcess
+            One fitted GP per state variable.
         """
         self.gps = gps
         first = gps[0]

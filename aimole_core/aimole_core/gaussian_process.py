@@ -462,12 +462,24 @@ class GaussianProcess:
             raise ValueError("GaussianProcess is not fitted; call fit first")
 
     def normalise_inputs(self, x: np.ndarray) -> np.ndarray:
-        """Map inputs to the normalised units the kernel works in."""
+        """Map inputs to the normalised units the kernel works in.
+
+        Parameters
+        ----------
+        x : ndarray, shape (K, D)
+            Inputs in the units the GP was fitted on.
+        """
         self._check_fitted()
         return (np.asarray(x, dtype=np.float64) - self.x_mean) / self.x_std
 
     def latent_variance_normalised(self, xn: np.ndarray) -> np.ndarray:
-        """Predictive variance of the latent function at normalised inputs (no noise term)."""
+        """Predictive variance of the latent function at normalised inputs (no noise term).
+
+        Parameters
+        ----------
+        xn : ndarray, shape (K, D)
+            Inputs in normalised units (see :meth:`normalise_inputs`).
+        """
         hyp = self.hyperparameters
         k_star = se_kernel(xn, self.centres, self.inv_sq_lengths, hyp.signal_variance)
         if not self.sparse:

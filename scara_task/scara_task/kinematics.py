@@ -51,7 +51,15 @@ def forward_kinematics(q: np.ndarray, params: Geometry | None = None) -> np.ndar
 
 
 def tip_jacobian(q: np.ndarray, params: Geometry | None = None) -> np.ndarray:
-    """Jacobian ``d tip / d q`` of the tip position, shape ``q.shape[:-1] + (2, 2)``."""
+    """Jacobian ``d tip / d q`` of the tip position, shape ``q.shape[:-1] + (2, 2)``.
+
+    Parameters
+    ----------
+    q : ndarray, shape (..., 2)
+        Joint angles ``[alpha, beta]`` [rad].
+    params : ArmSpec or sim_scara.ScaraParams, optional
+        Arm geometry; the default arm if omitted.
+    """
     params = params or ArmSpec()
     q = as_finite_array(q, "q", last_dim=2)
     j11, j12, j21, j22 = tip_jacobian_entries(q[..., 0], q[..., 1], params.link_lengths)
@@ -100,7 +108,13 @@ def inverse_kinematics(tip: np.ndarray, params: Geometry | None = None,
 
 
 def workspace_radius(params: ArmSpec | None = None) -> tuple[float, float]:
-    """Smallest and largest tip distance from the base axis the joint limits allow (m)."""
+    """Smallest and largest tip distance from the base axis the joint limits allow (m).
+
+    Parameters
+    ----------
+    params : ArmSpec, optional
+        Geometry and joint range; the default arm if omitted.
+    """
     params = params or ArmSpec()
     l1, l2 = params.link_lengths
     beta_max = min(max(abs(params.joint_lower[1]), abs(params.joint_upper[1])), math.pi)

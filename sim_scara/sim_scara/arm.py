@@ -140,6 +140,11 @@ class ScaraArm:
     def step(self, u_sample: np.ndarray) -> np.ndarray:
         """Hold one torque sample for one sample time; give the measured state ``(4,)`` after it.
 
+        Parameters
+        ----------
+        u_sample : ndarray, shape (2,)
+            Joint torques [N m], saturated at the torque limits.
+
         Raises
         ------
         ValueError
@@ -155,6 +160,11 @@ class ScaraArm:
         """Noise-free full-state trajectory ``(N+1, n_full)`` from the initial state under ``u``.
 
         Does not change the arm's current state or its noise generator.
+
+        Parameters
+        ----------
+        u : ndarray, shape (N, 2)
+            Joint torques [N m], saturated at the torque limits.
         """
         u, _ = self.saturate(self._checked_inputs(u))
         trajectory = [self._initial_full.tolist()]

@@ -93,18 +93,44 @@ class ArmDynamics:
 
     # ----------------------------------------------------------------- building blocks
     def inertia_terms(self, beta, xp: ModuleType = np):
-        """``(M11, M12, M22, k sin(beta))`` of the link inertia matrix at ``beta``."""
+        """``(M11, M12, M22, k sin(beta))`` of the link inertia matrix at ``beta``.
+
+        Parameters
+        ----------
+        beta
+            Elbow angle(s) [rad].
+        xp : module
+            ``math`` for scalars, ``numpy`` for arrays.
+        """
         k_cos = self._coupling * xp.cos(beta)
         return (self._m11 + 2.0 * k_cos, self._m12 + k_cos, self._m22,
                 self._coupling * xp.sin(beta))
 
     def friction(self, velocity, joint: int, xp: ModuleType = np):
-        """Viscous plus smooth Coulomb friction torque of ``joint`` (0 or 1) at ``velocity``."""
+        """Viscous plus smooth Coulomb friction torque of ``joint`` (0 or 1) at ``velocity``.
+
+        Parameters
+        ----------
+        velocity
+            Joint velocity [rad/s], scalar or array.
+        joint : int
+            0 or 1.
+        xp : module
+            ``math`` for scalars, ``numpy`` for arrays.
+        """
         return (self._viscous[joint] * velocity
                 + self._coulomb[joint] * xp.tanh(velocity * self._inverse_friction_velocity))
 
     def end_stop(self, angle, velocity, joint: int):
-        """Torque of the end stops of ``joint`` (zero inside the joint range)."""
+        """Torque of the end stops of ``joint`` (zero inside the joint range).
+
+        Parameters
+        ----------
+        angle, velocity
+            Joint angle [rad] and velocity [rad/s].
+        joint : int
+            0 or 1.
+        """
         lower, upper = self._limits[joint]
         if isinstance(angle, float) and lower <= angle <= upper:
             return 0.0  # fast path of the hot scalar loop: inside the range there is no stop
@@ -205,7 +231,13 @@ class ArmDynamics:
                 (m11 * tau2 - m12 * tau1) / det] + extra
 
     def kinetic_energy(self, z: np.ndarray) -> np.ndarray:
-        """Kinetic energy (J) of full states ``z`` (..., n_states): links, rotors, payload."""
+        """Kinetic energy (J) of full states ``z`` (..., n_states): links, rotors, payload.
+
+        Parameters
+        ----------
+        z : ndarray, shape (..., n_states)
+            Full states.
+        """
         comps = np.moveaxis(np.asarray(z, dtype=float), -1, 0)
         m11, m12, m22, _ = self.inertia_terms(comps[1], np)
         wa, wb = comps[2], comps[3]
@@ -218,7 +250,13 @@ class ArmDynamics:
         return energy
 
     def potential_energy(self, z: np.ndarray) -> np.ndarray:
-        """Energy (J) stored in the end stops, the backlash gear and the payload mount."""
+        """Energy (J) stored in the end stops, the backlash gear and the payload mount.
+
+        Parameters
+        ----------
+        z : ndarray, shape (..., n_states)
+            Full states.
+        """
         comps = np.moveaxis(np.asarray(z, dtype=float), -1, 0)
         p = self.params
         energy = np.zeros(comps.shape[1:])
@@ -239,6 +277,11 @@ class ArmDynamics:
 
         The backlash motor starts centred in the dead zone moving with the link; the elastic
         payload starts at the tip with the tip's velocity (spring relaxed).
+
+        Parameters
+        ----------
+        state : ndarray, shape (4,)
+            Joint angles and velocities ``[q, qdot]``.
         """
         state = as_finite_array(state, "state", last_dim=4, ndim=1)
         extra = []
@@ -287,7 +330,15 @@ def inverse_dynamics(q: np.ndarray, q_dot: np.ndarray, q_ddot: np.ndarray,
 
 
 def kinetic_energy(state: np.ndarray, params: ScaraParams | None = None) -> np.ndarray:
-    """Kinetic energy ``qdot^T M(q) qdot / 2`` (J) of rigid-arm states ``[q, qdot]`` (..., 4)."""
+    """Kinetic energy ``qdot^T M(q) qdot / 2`` (J) of rigid-arm states ``[q, qdot]`` (..., 4).
+
+    Parameters
+    ----------
+    state : ndarray, shape (..., 4)
+        Joint angles and velocities.
+    params : ScaraParams, optional
+        Physical parameters (backlash and elastic payload ignored); the default arm if omitted.
+    """
     state = as_finite_array(state, "state", last_dim=4)
     rigid = (params or ScaraParams()).replace(backlash=0.0, elastic_payload=False)
     return ArmDynamics(rigid).kinetic_energy(state)

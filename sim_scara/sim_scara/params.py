@@ -153,5 +153,11 @@ class ScaraParams:
         return 2.0 * math.pi / counts if counts else 0.0
 
     def replace(self, **changes: object) -> "ScaraParams":
-        """Return a copy with some fields changed (validated like a new instance)."""
+        """Return a copy with some fields changed (validated like a new instance).
+
+        Parameters
+        ----------
+        **changes
+            New values of fields, by name.
+        """
         return dataclasses.replace(self, **changes)
