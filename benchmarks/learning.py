@@ -2,7 +2,7 @@
 
 For every reference motion and seed (default simulator, measurement noise on) it runs
 
-* AI-MOLE in its default (``predictive``) mode, in the ``trust_region`` mode (session 1) and in
+* AI-MOLE in its default (``predictive``) mode, in the ``trust_region`` mode and in
   paper mode, probes counted;
 * the limit: norm-optimal ILC with the plant's true linearisation, same weights, started from
   the same first input as AI-MOLE (its first probe);
@@ -76,7 +76,7 @@ class Variant:
 
 
 def variants() -> list:
-    """The default plant and the robustness variants of the sweep (issue 6)."""
+    """The default plant and the robustness variants of the sweep."""
     base = ScaraParams()
     return [
         Variant("default", base),

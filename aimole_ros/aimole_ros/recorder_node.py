@@ -64,7 +64,7 @@ class RecorderNode(Node):
         def record(data: bytes) -> None:
             self.bag.write(topic, data, log_time_ns=time.time_ns())
             if topic == topics.TRIAL_RESULT:
-                self.bag.split()  # a completed trial must survive a crash from now on
+                self.bag.split()  # a completed trial must survive a crash
                 self.trials_recorded += 1
 
         return record
