@@ -113,18 +113,11 @@ def qos_from_rosbags(qos: Qos) -> Any:
 
 @dataclass
 class _Split:
-    """One closed file of the bag, as ``metadata.yaml`` lists it."""
+    """One file of the bag: the open one (with its writer) or a closed one."""
 
     path: str
-    start: int
-    end: int
-    counts: dict[str, int]
-
-
-@dataclass
-class _OpenSplit:
-    writer: Writer
-    connections: dict[str, Any]
+    writer: Writer | None = None
+    connections: dict[str, Any] = field(default_factory=dict)
     start: int | None = None
     end: int = 0
     counts: dict[str, int] = field(default_factory=dict)
@@ -149,8 +142,8 @@ class BagWriter:
         self.bag_dir.mkdir(parents=True, exist_ok=True)
         self._topics = {name: (msg_type, qos_to_rosbags(qos))
                         for name, (msg_type, qos) in topics.items()}
-        self._splits: list[_Split] = []
-        self._open: _OpenSplit | None = None
+        self._splits: list[_Split] = []  # the closed files, listed in metadata.yaml
+        self._open: _Split | None = None
         self._closed = False
         self._write_metadata()
 
@@ -158,11 +151,6 @@ class BagWriter:
     def pending_messages(self) -> int:
         """Messages in the open split (on disk only once it is closed)."""
         return sum(self._open.counts.values()) if self._open else 0
-
-    @property
-    def files(self) -> list[str]:
-        """Names of the closed ``.mcap`` files, in order."""
-        return [split.path for split in self._splits]
 
     def write(self, topic: str, message: Any, log_time_ns: int) -> None:
         """Add one message: CDR bytes (stored unchanged) or an rclpy message of the topic's type.
@@ -195,10 +183,11 @@ class BagWriter:
             return
         split, self._open = self._open, None
         split.writer.close()
-        name = f"{self.bag_dir.name}_{len(self._splits)}.mcap"
-        os.replace(split.writer.path / f"{split.writer.path.name}.mcap", self.bag_dir / name)
+        staged = split.writer.path
+        os.replace(staged / f"{staged.name}.mcap", self.bag_dir / split.path)
         shutil.rmtree(self.bag_dir / _STAGING)
-        self._splits.append(_Split(name, split.start, split.end, split.counts))
+        split.writer, split.connections = None, {}
+        self._splits.append(split)
         self._write_metadata()
 
     def close(self) -> None:
@@ -213,15 +202,15 @@ class BagWriter:
     def __exit__(self, *exc_info: object) -> None:
         self.close()
 
-    def _open_split(self) -> _OpenSplit:
-        writer = Writer(self.bag_dir / _STAGING / f"split_{len(self._splits)}", version=9,
+    def _open_split(self) -> _Split:
+        index = len(self._splits)
+        writer = Writer(self.bag_dir / _STAGING / f"split_{index}", version=9,
                         storage_plugin=StoragePlugin.MCAP)
         writer.open()
-        connections = {
+        self._open = _Split(f"{self.bag_dir.name}_{index}.mcap", writer, {
             name: writer.add_connection(name, msg_type, typestore=typestore(),
                                         offered_qos_profiles=[qos])
-            for name, (msg_type, qos) in self._topics.items()}
-        self._open = _OpenSplit(writer, connections)
+            for name, (msg_type, qos) in self._topics.items()})
         return self._open
 
     def _write_metadata(self) -> None:

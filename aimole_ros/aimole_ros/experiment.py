@@ -219,7 +219,7 @@ class ProgressTable:
         return count
 
     def render(self) -> Table:
-        table = Table(title="AI-MOLE: eps normalised error, tip error [mm], learner [s]", box=box.SIMPLE_HEAD)
+        table = Table(title="AI-MOLE: eps normalised error, tip error (mm), learner (s)", box=box.SIMPLE_HEAD)
         for column in ("reference", "trial", "eps", "tip RMS", "tip max", "learner", "phase"):
             table.add_column(column, justify="left" if column == "reference" else "right", no_wrap=True)
         for row in self.rows:

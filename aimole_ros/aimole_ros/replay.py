@@ -180,8 +180,8 @@ def learning_table(experiment: RecordedExperiment, metrics):
     from rich.table import Table
 
     table = Table(title="AI-MOLE learning table (from the bag)")
-    for column in ("reference", "trial", "eps", "tip rms [mm]", "tip max [mm]", "mode",
-                   "learner [s]"):
+    for column in ("reference", "trial", "eps", "tip rms (mm)", "tip max (mm)", "mode",
+                   "learner (s)"):
         table.add_column(column, justify="left" if column in ("reference", "mode") else "right")
     for m in metrics:
         compute = {p.trial_index: p.compute_time
