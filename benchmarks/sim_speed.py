@@ -11,7 +11,8 @@ import argparse
 import statistics
 import time
 
-from sim_scara import ScaraArm, ScaraParams, reference_motions
+from scara_task import reference_motions
+from sim_scara import ScaraArm, ScaraParams
 from sim_scara.references import reference_torques
 
 
