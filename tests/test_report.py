@@ -105,7 +105,7 @@ def test_figures_use_a_log_axis_and_forward_kinematics():
     np.testing.assert_allclose(figure.axes[0].lines[0].get_ydata(),
                                np.array(DELTAS) / DELTAS[0], rtol=1e-12)
     l1, l2 = ArmSpec().link_lengths
-    figure = tip_path_figure(experiment, metrics, (l1, l2))
+    figure = tip_path_figure(experiment, metrics, ArmSpec())
     reference_line = figure.axes[0].lines[0]
     alpha, beta = _reference().positions.T
     np.testing.assert_allclose(reference_line.get_xdata(),

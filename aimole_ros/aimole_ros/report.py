@@ -50,7 +50,7 @@ def measured_outputs(trial: TrialData, joint_names: tuple[str, ...]) -> np.ndarr
 
 
 def reference_metrics(record: ReferenceRecord, joint_names: tuple[str, ...],
-                      link_lengths: tuple[float, float]) -> ReferenceMetrics:
+                      arm: ArmSpec) -> ReferenceMetrics:
     """Normalised and tip errors of every completed trial of one reference.
 
     Raises
@@ -61,7 +61,6 @@ def reference_metrics(record: ReferenceRecord, joint_names: tuple[str, ...],
     if record.reference is None:
         raise ValueError(f"the bag holds trials of {record.name!r} but not its reference")
     r = record.reference.positions
-    arm = ArmSpec(link_lengths=tuple(link_lengths))
     outputs = [measured_outputs(trial, joint_names) for trial in record.completed_trials]
     tip = [tip_error_mm(r, y, arm) for y in outputs]
     return ReferenceMetrics(
@@ -71,11 +70,10 @@ def reference_metrics(record: ReferenceRecord, joint_names: tuple[str, ...],
 
 
 def experiment_metrics(experiment: RecordedExperiment,
-                       link_lengths: tuple[float, float] | None = None) -> list[ReferenceMetrics]:
+                       arm: ArmSpec | None = None) -> list[ReferenceMetrics]:
     """:func:`reference_metrics` for every reference that has trials, in recording order."""
     joint_names = _joint_names(experiment)
-    lengths = link_lengths or ArmSpec().link_lengths
-    return [reference_metrics(record, joint_names, lengths)
+    return [reference_metrics(record, joint_names, arm or ArmSpec())
             for record in experiment.references.values() if record.trials]
 
 
@@ -166,7 +164,7 @@ def joint_tracking_figure(experiment: RecordedExperiment, metrics: list[Referenc
 
 
 def tip_path_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetrics],
-                    link_lengths: tuple[float, float]):
+                    arm: ArmSpec):
     """Needle-tip path of the final trial and of the reference in the task plane [mm]."""
     plt = _pyplot()
     finals = _final_trials(experiment, metrics)
@@ -174,7 +172,6 @@ def tip_path_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetri
                              squeeze=False)
     for col, (name, reference, trial, y) in enumerate(finals):
         ax = axes[0][col]
-        arm = ArmSpec(link_lengths=tuple(link_lengths))
         ref_tip = 1e3 * forward_kinematics(reference.positions, arm)
         tip = 1e3 * forward_kinematics(y, arm)
         ax.plot(ref_tip[:, 0], ref_tip[:, 1], "k--", label="reference")
@@ -186,13 +183,13 @@ def tip_path_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetri
 
 
 def tip_error_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetrics],
-                     link_lengths: tuple[float, float]):
+                     arm: ArmSpec):
     """Needle-tip error of the final trial over time [mm], one line per reference."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     for name, reference, trial, y in _final_trials(experiment, metrics):
         t = (np.arange(reference.num_samples) + 1) * reference.sample_time
-        ax.plot(t, tip_distance_mm(reference.positions, y, ArmSpec(link_lengths=tuple(link_lengths))),
+        ax.plot(t, tip_distance_mm(reference.positions, y, arm),
                 label=f"{name}, trial {trial.trial_index + 1}")
     ax.set(xlabel="time [s]", ylabel="tip error [mm]", title="Needle-tip error of the final trial")
     ax.grid(True, alpha=0.3)
@@ -201,13 +198,13 @@ def tip_error_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetr
 
 
 def write_plots(experiment: RecordedExperiment, metrics: list[ReferenceMetrics],
-                out_dir: Path, link_lengths: tuple[float, float] | None = None) -> list[Path]:
+                out_dir: Path, arm: ArmSpec | None = None) -> list[Path]:
     """Write the four PNG plots (see the module docstring); return their paths."""
     plt = _pyplot()
-    lengths = link_lengths or ArmSpec().link_lengths
+    arm = arm or ArmSpec()
     figures = (learning_curve_figure(metrics), joint_tracking_figure(experiment, metrics),
-               tip_path_figure(experiment, metrics, lengths),
-               tip_error_figure(experiment, metrics, lengths))
+               tip_path_figure(experiment, metrics, arm),
+               tip_error_figure(experiment, metrics, arm))
     paths = [Path(out_dir) / name for name in PLOT_FILES]
     for fig, path in zip(figures, paths):
         fig.savefig(path, dpi=120)
@@ -239,14 +236,14 @@ def report_markdown(metrics: list[ReferenceMetrics], source: str, rejected: list
 
 def write_report(experiment: RecordedExperiment, out_dir: str | os.PathLike[str],
                  source: str = "the bag",
-                 link_lengths: tuple[float, float] | None = None) -> dict[str, Any]:
+                 arm: ArmSpec | None = None) -> dict[str, Any]:
     """Write ``summary.json``, ``report.md`` and the plots into ``out_dir``; return the summary."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    metrics = experiment_metrics(experiment, link_lengths)
+    metrics = experiment_metrics(experiment, arm)
     summary = summary_dict(metrics)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    write_plots(experiment, metrics, out_dir, link_lengths)
+    write_plots(experiment, metrics, out_dir, arm)
     (out_dir / "report.md").write_text(
         report_markdown(metrics, source, experiment.rejected), encoding="utf-8")
     return summary
