@@ -1,7 +1,7 @@
 # Parameters of the AI-MOLE nodes, for `ros2 launch aimole_ros aimole.launch.py` on a robot
 # controller and for `aimole experiment` (which overrides the run-specific ones on its command
-# line). Angles in rad, torques in N m, times in s. Values of the simulated arm
-# (sim_scara.ScaraParams): change them to the datasheet of the real arm.
+# line). Angles in rad, torques in N m, times in s. Values of the task's arm
+# (scara_task.ArmSpec): change them to the datasheet of the real arm.
 
 learner:
   ros__parameters:

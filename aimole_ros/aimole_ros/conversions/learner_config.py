@@ -53,27 +53,17 @@ class LearnerConfig:
 
 def learner_config_to_msg(config: LearnerConfig) -> String:
     """Encode a :class:`LearnerConfig` as JSON in a ``std_msgs/String``."""
-    return String(
-        data=json.dumps(
-            {
-                "mode": config.mode,
-                "seed": config.seed,
-                "input_limits": None if config.input_limits is None else list(map(list, config.input_limits)),
-                "input_names": list(config.input_names),
-            }
-        )
-    )
+    limits = None if config.input_limits is None else list(map(list, config.input_limits))
+    return String(data=json.dumps({"mode": config.mode, "seed": config.seed,
+                                   "input_limits": limits, "input_names": list(config.input_names)}))
 
 
 def learner_config_from_msg(msg: String) -> LearnerConfig:
     """Decode a :class:`LearnerConfig` from its JSON ``std_msgs/String``."""
     try:
         fields = json.loads(msg.data)
-        return LearnerConfig(
-            mode=fields["mode"],
-            seed=int(fields["seed"]),
-            input_limits=fields["input_limits"],
-            input_names=tuple(fields["input_names"]),
-        )
+        return LearnerConfig(mode=fields["mode"], seed=int(fields["seed"]),
+                             input_limits=fields["input_limits"],
+                             input_names=tuple(fields["input_names"]))
     except (json.JSONDecodeError, KeyError, TypeError) as error:
         raise MessageError(f"learner configuration {msg.data!r} is not valid: {error}") from error

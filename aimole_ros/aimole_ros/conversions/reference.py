@@ -7,10 +7,11 @@ from typing import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from .checks import (_TIME_TOLERANCE_S, MessageError, _check_matrix, _check_names,
-                     _check_reference_name, _check_sample_time, _to_float_array,
+                     _check_reference_name, _check_sample_time, _freeze, _to_float_array,
                      duration_from_seconds, reorder_columns, seconds_from_duration)
 
 
@@ -36,14 +37,10 @@ class Reference:
     positions: np.ndarray
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "name", _check_reference_name(self.name))
-        object.__setattr__(self, "joint_names", tuple(_check_names(self.joint_names, "joint names")))
-        object.__setattr__(self, "sample_time", _check_sample_time(self.sample_time))
-        object.__setattr__(
-            self,
-            "positions",
-            _check_matrix(self.positions, None, len(self.joint_names), f"reference {self.name!r}"),
-        )
+        name, joints = _check_reference_name(self.name), _check_names(self.joint_names, "joint names")
+        _freeze(self, name=name, joint_names=tuple(joints),
+                sample_time=_check_sample_time(self.sample_time),
+                positions=_check_matrix(self.positions, None, len(joints), f"reference {name!r}"))
 
     @property
     def num_samples(self) -> int:
@@ -53,19 +50,12 @@ class Reference:
 
 def reference_to_msg(reference: Reference, stamp: Time | None = None) -> JointTrajectory:
     """Encode a :class:`Reference` as a ``JointTrajectory`` (name in ``header.frame_id``)."""
-    msg = JointTrajectory()
-    msg.header.frame_id = reference.name
-    if stamp is not None:
-        msg.header.stamp = stamp
-    msg.joint_names = list(reference.joint_names)
-    msg.points = [
-        JointTrajectoryPoint(
-            positions=_to_float_array(row),
-            time_from_start=duration_from_seconds((n + 1) * reference.sample_time),
-        )
-        for n, row in enumerate(reference.positions)
-    ]
-    return msg
+    header = Header(frame_id=reference.name) if stamp is None else Header(
+        frame_id=reference.name, stamp=stamp)
+    return JointTrajectory(header=header, joint_names=list(reference.joint_names), points=[
+        JointTrajectoryPoint(positions=_to_float_array(row),
+                             time_from_start=duration_from_seconds((n + 1) * reference.sample_time))
+        for n, row in enumerate(reference.positions)])
 
 
 def reference_from_msg(msg: JointTrajectory, joint_names: Sequence[str] | None = None) -> Reference:
