@@ -367,3 +367,18 @@ def test_recorder_closes_cleanly_on_sigterm(tmp_path, ros_publisher):
     assert counts[topics.JOINT_STATES] == trials * samples
     assert counts[topics.TRIAL_RESULT] == trials
     assert len(_mcap_decoded(bag_dir)) == trials * samples + trials
+
+
+def test_writer_refuses_misuse(tmp_path):
+    """A bag directory with content, an unknown topic and a closed bag are errors, not data."""
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x").write_text("")
+    with pytest.raises(FileExistsError):
+        BagWriter(tmp_path / "full", topics.EXPERIMENT_TOPICS)
+    bag = BagWriter(tmp_path / "bag", topics.EXPERIMENT_TOPICS)
+    with pytest.raises(ValueError, match="not one of"):
+        bag.write("/elsewhere", b"\x00\x01\x00\x00", 1)
+    bag.close()
+    with pytest.raises(ValueError, match="closed"):
+        bag.write(topics.PROGRESS, LearningProgress(), 2)
+    assert sorted(p.name for p in (tmp_path / "bag").iterdir()) == ["metadata.yaml"]
