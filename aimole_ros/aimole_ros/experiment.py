@@ -5,7 +5,7 @@ It starts the simulator, the learner, the trial manager and the recorder as sepa
 file ``config/aimole.yaml``), shows the learner's progress live, stops every process it started
 (also on Ctrl-C or a failure) and writes the run folder::
 
-    <output>/bag/          rosbag2 bag (metadata.yaml + .mcap) of every topic
+    <output>/bag/          rosbag2 bag of every topic (metadata.yaml, one .mcap per trial)
     <output>/summary.json  per reference: normalized_errors, tip_rms_mm, tip_max_mm, mode
     <output>/report.md     the learning table and plots
     <output>/*.png         learning curve, joint tracking, tip path, tip error
