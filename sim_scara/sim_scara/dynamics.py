@@ -255,7 +255,7 @@ class ArmDynamics:
         Parameters
         ----------
         z : ndarray, shape (..., n_states)
-            Full states.
+            Full states; only the angles, the motor angle and the payload offset matter.
         """
         comps = np.moveaxis(np.asarray(z, dtype=float), -1, 0)
         p = self.params
