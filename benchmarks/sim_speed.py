@@ -2,7 +2,7 @@
 
 Prints wall-clock figures (median of repeats) for the default arm and the optional effects::
 
-    PYTHONPATH=sim_scara .venv/bin/python benchmarks/sim_speed.py
+    PYTHONPATH=scara_task:sim_scara .venv/bin/python benchmarks/sim_speed.py
 """
 
 from __future__ import annotations
@@ -11,7 +11,8 @@ import argparse
 import statistics
 import time
 
-from sim_scara import ScaraArm, ScaraParams, reference_motions
+from scara_task import reference_motions
+from sim_scara import ScaraArm, ScaraParams
 from sim_scara.references import reference_torques
 
 

@@ -17,12 +17,13 @@ import pytest
 pytest.importorskip("rclpy")
 matplotlib_image = pytest.importorskip("matplotlib.image")
 
+from scara_task import ArmSpec  # noqa: E402
+
 from aimole_ros import conversions, topics  # noqa: E402
-from aimole_ros.bag_writer import BagWriter  # noqa: E402
+from aimole_ros.bag import BagWriter  # noqa: E402
 from aimole_ros.recorded_experiment import RecordedExperiment  # noqa: E402
 from aimole_ros.report import (  # noqa: E402
     PLOT_FILES,
-    default_link_lengths,
     experiment_metrics,
     learning_curve_figure,
     tip_path_figure,
@@ -71,7 +72,7 @@ def _experiment_messages():
 
 
 def _chord_mm(delta: float) -> float:
-    l1, l2 = default_link_lengths()
+    l1, l2 = ArmSpec().link_lengths
     return 1e3 * 2.0 * math.hypot(l1, l2) * math.sin(abs(delta) / 2.0)
 
 
@@ -103,8 +104,8 @@ def test_figures_use_a_log_axis_and_forward_kinematics():
     assert figure.axes[0].get_yscale() == "log"
     np.testing.assert_allclose(figure.axes[0].lines[0].get_ydata(),
                                np.array(DELTAS) / DELTAS[0], rtol=1e-12)
-    l1, l2 = default_link_lengths()
-    figure = tip_path_figure(experiment, metrics, (l1, l2))
+    l1, l2 = ArmSpec().link_lengths
+    figure = tip_path_figure(experiment, metrics, ArmSpec())
     reference_line = figure.axes[0].lines[0]
     alpha, beta = _reference().positions.T
     np.testing.assert_allclose(reference_line.get_xdata(),
@@ -116,9 +117,7 @@ def test_figures_use_a_log_axis_and_forward_kinematics():
 def test_write_run_report_from_a_bag(tmp_path):
     """From a bag: summary.json (returned too), report.md with the table, four real PNGs."""
     bag_dir, run_dir = tmp_path / "bag", tmp_path / "run"
-    with BagWriter(bag_dir) as bag:
-        for topic, (msg_type, qos) in topics.EXPERIMENT_TOPICS.items():
-            bag.add_topic(topic, msg_type, qos)
+    with BagWriter(bag_dir, topics.EXPERIMENT_TOPICS) as bag:
         for i, (topic, message) in enumerate(_experiment_messages()):
             bag.write(topic, message, log_time_ns=10**18 + 10**6 * i)
     summary = write_run_report(bag_dir, run_dir)

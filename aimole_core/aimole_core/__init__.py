@@ -15,6 +15,7 @@ Step rules (``mode=``): :class:`PredictiveRule` (default), :class:`TrustRegionRu
 from .dynamics_model import GPDynamicsModel
 from .gaussian_process import GaussianProcess, Hyperparameters
 from .learner import AIMOLE, MODES, RULES, LearningResult, learn, learning_update, resolve_rule
+from .metrics import error_norm, normalized_errors
 from .paper_rule import PaperRule
 from .predictive_step import PredictiveReport, PredictiveRule, SecantPredictiveRule
 from .step_rule import LearningProblem, Proposal, StepRule, Trial, UpdateReport
@@ -42,11 +43,13 @@ __all__ = [
     "TrustRegionRule",
     "UpdateReport",
     "autonomous_weights",
+    "error_norm",
     "learn",
     "learning_update",
     "lifted_jacobian",
     "norm_optimal_deltas",
     "norm_optimal_step",
+    "normalized_errors",
     "resolve_rule",
     "rollout",
     "rollout_with_jacobian",

@@ -5,7 +5,7 @@ It starts the simulator, the learner, the trial manager and the recorder as sepa
 file ``config/aimole.yaml``), shows the learner's progress live, stops every process it started
 (also on Ctrl-C or a failure) and writes the run folder::
 
-    <output>/bag/          rosbag2 bag (metadata.yaml + .mcap) of every topic
+    <output>/bag/          rosbag2 bag of every topic (metadata.yaml, one .mcap per trial)
     <output>/summary.json  per reference: normalized_errors, tip_rms_mm, tip_max_mm, mode
     <output>/report.md     the learning table and plots
     <output>/*.png         learning curve, joint tracking, tip path, tip error
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import os
 import signal
 import subprocess
@@ -86,9 +87,10 @@ def experiment_environment(base: dict[str, str] | None = None) -> dict[str, str]
     # Domains above 101 collide with Linux ephemeral ports; 60-99 keeps clear of 0 and of 42.
     env.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 40))
     roots = []
-    for package in ("aimole_ros", "sim_scara", "aimole_core"):
-        module = sys.modules.get(package) or __import__(package)
-        roots.append(str(Path(module.__file__).resolve().parents[1]))
+    for package in ("aimole_ros", "scara_task", "sim_scara", "aimole_core"):
+        spec = importlib.util.find_spec(package)  # located, not imported: no simulator needed
+        if spec is not None and spec.origin:
+            roots.append(str(Path(spec.origin).resolve().parents[1]))
     existing = env.get("PYTHONPATH", "")
     env["PYTHONPATH"] = os.pathsep.join(roots + ([existing] if existing else []))
     env.setdefault("MPLBACKEND", "Agg")
@@ -217,7 +219,7 @@ class ProgressTable:
         return count
 
     def render(self) -> Table:
-        table = Table(title="AI-MOLE: eps normalised error, tip error [mm], learner [s]", box=box.SIMPLE_HEAD)
+        table = Table(title="AI-MOLE: eps normalised error, tip error (mm), learner (s)", box=box.SIMPLE_HEAD)
         for column in ("reference", "trial", "eps", "tip RMS", "tip max", "learner", "phase"):
             table.add_column(column, justify="left" if column == "reference" else "right", no_wrap=True)
         for row in self.rows:

@@ -25,24 +25,6 @@ Before the first trial it waits until the simulator/arm, the learner and (if
 ``recorder_node`` is set) the recorder are matched, because DDS discovery is not instant and a
 publisher's first messages would otherwise be lost.
 
-Parameters
-----------
-references : string[]             reference motions (``sim_scara.reference_motions``), unset: all
-trials_per_reference : int        trials per reference, probes included (15)
-duration : double                 trial length [s], 0 for the motions' own length
-sample_time : double              [s] (0.01)
-timing : string                   ``lockstep`` or ``realtime``
-joint_names : string[]            joints, in the command order of the effort controller
-torque_limits : double[]          [N m] per joint; unset: the simulated arm's
-joint_lower_limits, joint_upper_limits : double[]   allowed joint range [rad]; unset: end stops
-tracking_error_margin : double    [rad] tolerated beyond the reference's excursion (0.5)
-robot_timeout : double            [s] longest silence of the arm (joint states, reset) (2)
-learner_timeout : double          [s] longest wait for an input trajectory (600; a killed
-                                  learner is noticed sooner, when DDS drops its publisher)
-startup_timeout : double          [s] longest wait for the peers before the first trial (30)
-reset_service : string            ``std_srvs/Trigger`` that homes the arm (``/scara/reset``)
-recorder_node : string            node that must record every topic first ("" = do not wait)
-
 Exit code of :func:`main`: 0 all trials done, 1 a trial was aborted (or the node was
 interrupted), 2 the peers never appeared, 3 a parameter is invalid.
 """
@@ -60,9 +42,7 @@ from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from sim_scara import ScaraParams, reference_motions
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -81,7 +61,8 @@ from aimole_ros.conversions import (
     trial_result_to_msg,
 )
 from aimole_ros.node_main import node_arguments
-from aimole_ros.parameters import declare_optional_array, declare_optional_floats
+from aimole_ros.parameters import declare_parameters
+from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
 
 NODE_NAME = "trial_manager"
@@ -96,7 +77,6 @@ EXIT_BAD_PARAMETERS = 3
 # gap is discovery noise, a longer one a dead process.
 _LEARNER_GONE_GRACE_S = 2.0
 
-
 class TrialAborted(Exception):
     """A trial ended for safety; the message is the reason."""
 
@@ -106,52 +86,25 @@ class TrialManagerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        defaults = ScaraParams()
-        wanted = declare_optional_array(self, "references", Parameter.Type.STRING_ARRAY)
-        self.declare_parameter("trials_per_reference", 15)
-        self.declare_parameter("duration", 0.0)
-        self.declare_parameter("sample_time", 0.01)
-        self.declare_parameter("timing", "lockstep")
-        self.declare_parameter("joint_names", ["joint1", "joint2"])
-        torque_limits = declare_optional_floats(self, "torque_limits") or list(defaults.torque_limits)
-        joint_lower = declare_optional_floats(self, "joint_lower_limits") or list(defaults.joint_lower)
-        joint_upper = declare_optional_floats(self, "joint_upper_limits") or list(defaults.joint_upper)
-        self.declare_parameter("tracking_error_margin", 0.5)
-        self.declare_parameter("robot_timeout", 2.0)
-        self.declare_parameter("learner_timeout", 600.0)
-        self.declare_parameter("startup_timeout", 30.0)
-        self.declare_parameter("reset_service", topics.RESET_SERVICE)
-        self.declare_parameter("recorder_node", "")
-
-        self._joint_names = tuple(self.get_parameter("joint_names").value)
+        values = declare_parameters(self, PARAMETERS)
+        self._joint_names = tuple(values["joint_names"])
         self._state_names = tuple(joint_state_names(self._joint_names))
         self._limits = SafetyLimits(
-            self._joint_names,
-            np.array(torque_limits),
-            np.array(joint_lower),
-            np.array(joint_upper),
-            float(self.get_parameter("tracking_error_margin").value),
-        )
-        self._timing = self.get_parameter("timing").value
+            self._joint_names, np.array(values["torque_limits"]),
+            np.array(values["joint_lower_limits"]), np.array(values["joint_upper_limits"]),
+            float(values["tracking_error_margin"]))
+        self._timing = values["timing"]
         if self._timing not in TIMING_MODES:
             raise ValueError(f"timing {self._timing!r} must be one of {TIMING_MODES}")
-        self._trials = int(self.get_parameter("trials_per_reference").value)
-        if self._trials < 1:
-            raise ValueError(f"trials_per_reference {self._trials} must be at least 1")
-        self._sample_time = float(self.get_parameter("sample_time").value)
-        duration = float(self.get_parameter("duration").value)
-        motions = reference_motions(self._sample_time, duration if duration > 0.0 else None)
-        wanted = wanted or list(motions)
-        unknown = [name for name in wanted if name not in motions]
-        if unknown:
-            raise ValueError(f"unknown references {unknown}; known: {sorted(motions)}")
-        self._references = [
-            Reference(name, self._joint_names, self._sample_time, motions[name]) for name in wanted
-        ]
-        self._robot_timeout = float(self.get_parameter("robot_timeout").value)
-        self._learner_timeout = float(self.get_parameter("learner_timeout").value)
-        self._startup_timeout = float(self.get_parameter("startup_timeout").value)
-        self._recorder_node = self.get_parameter("recorder_node").value
+        self._trials = int(values["trials_per_reference"])
+        self._sample_time = float(values["sample_time"])
+        self._references = experiment_references(
+            list(values["references"]), self._sample_time, float(values["duration"]),
+            self._joint_names, self._limits)
+        self._robot_timeout = float(values["robot_timeout"])
+        self._learner_timeout = float(values["learner_timeout"])
+        self._startup_timeout = float(values["startup_timeout"])
+        self._recorder_node = values["recorder_node"]
 
         self._received_states: list[np.ndarray] = []  # joint states since the last reset
         self._inputs: dict[tuple[str, int], InputTrajectoryData] = {}
@@ -168,7 +121,7 @@ class TrialManagerNode(Node):
             InputTrajectory, topics.INPUT_TRAJECTORY, self._on_input, topics.LATCHED_QOS
         )
         self.create_subscription(LearningProgress, topics.PROGRESS, self._on_progress, topics.PROGRESS_QOS)
-        self._reset_client = self.create_client(Trigger, self.get_parameter("reset_service").value)
+        self._reset_client = self.create_client(Trigger, values["reset_service"])
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self)
 
@@ -185,23 +138,11 @@ class TrialManagerNode(Node):
     def _on_input(self, msg: InputTrajectory) -> None:
         try:
             data = input_trajectory_from_msg(msg, self._joint_names)
-            self._check_input(data)
+            check_input(data, self._references, self._trials)
         except MessageError as error:
             self.get_logger().error(f"rejected input trajectory: {error}")
             return
         self._inputs[(data.reference_name, data.trial_index)] = data
-
-    def _check_input(self, data: InputTrajectoryData) -> None:
-        reference = {ref.name: ref for ref in self._references}.get(data.reference_name)
-        if reference is None:
-            raise MessageError(f"input is for unknown reference {data.reference_name!r}")
-        if data.trial_index >= self._trials:
-            raise MessageError(f"trial index {data.trial_index} beyond the {self._trials} trials run")
-        if data.num_samples != reference.num_samples or data.sample_time != reference.sample_time:
-            raise MessageError(
-                f"input has {data.num_samples} samples at {data.sample_time} s, reference "
-                f"{reference.name!r} has {reference.num_samples} at {reference.sample_time} s"
-            )
 
     def _on_progress(self, msg: LearningProgress) -> None:
         self._progress.add((msg.reference_name, int(msg.trial_index)))
@@ -412,7 +353,7 @@ def main(args: list[str] | None = None) -> None:
     rclpy's own signal handlers are off: they would shut the context down before zero torque
     and the aborted trial result could be sent. SIGINT and SIGTERM raise ``KeyboardInterrupt``.
     """
-    rclpy.init(args=node_arguments("trial_manager", __doc__, args),
+    rclpy.init(args=node_arguments(NODE_NAME, __doc__, args, PARAMETERS),
                signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGTERM, _interrupt)
     code = EXIT_ABORTED

@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scara_task import HOME_POSE
+from scara_task.validation import as_finite_array
 
 from .dynamics import ArmDynamics
 from .integration import rk4_zero_order_hold, substeps_for
 from .measurement import DEFAULT_ANGLE_NOISE, JointSensors
-from .params import HOME_POSE, ScaraParams
-from .validation import as_finite_array
+from .params import ScaraParams
 
 #: Output matrix ``C = [I 0]``: the learner tracks the two joint angles.
 OUTPUT_MATRIX = np.hstack([np.eye(2), np.zeros((2, 2))])
@@ -139,6 +140,11 @@ class ScaraArm:
     def step(self, u_sample: np.ndarray) -> np.ndarray:
         """Hold one torque sample for one sample time; give the measured state ``(4,)`` after it.
 
+        Parameters
+        ----------
+        u_sample : ndarray, shape (2,)
+            Joint torques [N m], saturated at the torque limits.
+
         Raises
         ------
         ValueError
@@ -154,6 +160,11 @@ class ScaraArm:
         """Noise-free full-state trajectory ``(N+1, n_full)`` from the initial state under ``u``.
 
         Does not change the arm's current state or its noise generator.
+
+        Parameters
+        ----------
+        u : ndarray, shape (N, 2)
+            Joint torques [N m], saturated at the torque limits.
         """
         u, _ = self.saturate(self._checked_inputs(u))
         trajectory = [self._initial_full.tolist()]
