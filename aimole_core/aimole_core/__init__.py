@@ -17,7 +17,7 @@ from .gaussian_process import GaussianProcess, Hyperparameters
 from .learner import AIMOLE, MODES, RULES, LearningResult, learn, learning_update, resolve_rule
 from .metrics import error_norm, normalized_errors
 from .paper_rule import PaperRule
-from .predictive_step import PredictiveReport, PredictiveRule, SecantPredictiveRule
+from .predictive_step import PredictiveReport, PredictiveRule
 from .step_rule import LearningProblem, Proposal, StepRule, Trial, UpdateReport
 from .trust_region import TrustRegionReport, TrustRegionRule
 from .norm_optimal import autonomous_weights, norm_optimal_deltas, norm_optimal_step
@@ -36,7 +36,6 @@ __all__ = [
     "PredictiveRule",
     "Proposal",
     "RULES",
-    "SecantPredictiveRule",
     "StepRule",
     "Trial",
     "TrustRegionReport",

@@ -14,8 +14,6 @@ its *step rule* picks (:class:`.GPDynamicsModel`) and the rule proposes the next
   ``u_{j+1} = u_j + (P^T W P + lambda S)^-1 P^T W e_j`` with ``P`` the GP linearised at the
   measured states and ``lambda`` minimising the GP's expected next-trial error among the steps
   that stay where the GPs have data;
-* ``"predictive_secant"`` (:class:`.SecantPredictiveRule`): the predictive rule with the model's
-  prediction made exact along the last trials' measured steps (a multi-secant correction);
 * ``"paper"`` (:class:`.PaperRule`): the literal method, ``lambda = 1`` and ``P`` the Jacobian
   of the open-loop GP roll-out, on the last ``H = 3`` trials.
 
@@ -36,7 +34,7 @@ import numpy as np
 from .dynamics_model import GPDynamicsModel
 from .excitation import ExcitationSearch
 from .paper_rule import PaperRule
-from .predictive_step import PredictiveRule, SecantPredictiveRule
+from .predictive_step import PredictiveRule
 from .step_rule import HISTORY_LENGTH, LearningProblem, StepRule, Trial, UpdateReport
 from .trust_region import TrustRegionRule
 from .validation import (as_finite_array, check_shape, validate_input_limits, validate_mode,
@@ -45,8 +43,7 @@ from .validation import (as_finite_array, check_shape, validate_input_limits, va
 #: The step rules by name; the first is the default (measured best on the simulated SCARA:
 #: docs/BENCHMARKS.md).
 RULES: Dict[str, Type[StepRule]] = {rule.name: rule for rule in
-                                    (PredictiveRule, TrustRegionRule, PaperRule,
-                                                  SecantPredictiveRule)}
+                                    (PredictiveRule, TrustRegionRule, PaperRule)}
 #: Names accepted as ``mode``.
 MODES = tuple(RULES)
 #: At most this many training points for the hyperparameters, and centres of the predictor.

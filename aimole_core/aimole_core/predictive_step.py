@@ -26,11 +26,6 @@ was tried". After each trial the ratio of measured to predicted reduction,
 the next step starts again from the best trial so far (the *anchor*), and the model leaves out
 the data of a failed long step (see :func:`model_trials`).
 None of these constants depends on the plant.
-
-Secant variant (``mode="predictive_secant"``, :class:`SecantPredictiveRule`). The model's
-anchored prediction is corrected by the smallest linear map ``K`` that makes it exact on the
-last ``H`` measured steps (:func:`secant_correction`, a multi-secant update in the manner of
-Broyden's): a direction the model got wrong is predicted as measured the next time.
 """
 
 from __future__ import annotations
@@ -188,7 +183,6 @@ def predictive_delta(
     w_bar: np.ndarray,
     s_bar: np.ndarray,
     input_limits: Optional[Tuple[np.ndarray, np.ndarray]],
-    correction: Optional[np.ndarray] = None,
 ) -> Tuple[np.ndarray, float, float, np.ndarray]:
     """Step from the anchor that minimises the model's predicted cost within the radius.
 
@@ -202,9 +196,6 @@ def predictive_delta(
         Autonomous weights (the solver's metric; the radius is in :func:`step_norm`).
     input_limits : (low, high) or None
         Every iterate is projected into them, and the model judges the projected input.
-    correction : ndarray, shape (O N, R N), optional
-        A linear correction of the predicted output change, ``y_pred += K delta`` (see
-        :func:`secant_correction`).
 
     Returns
     -------
@@ -222,14 +213,7 @@ def predictive_delta(
     def predict(delta: np.ndarray):
         with np.errstate(all="ignore"):  # a diverging candidate shows up as inf/nan
             states, a, b = anchored_rollout(model, x, u, delta[None])
-        output = states[0, 1:] @ output_matrix.T
-        if correction is not None:
-            output = output + (correction @ delta.reshape(-1)).reshape(output.shape)
-        return output, a[0], b[0]
-
-    def jacobian(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        p = lifted_jacobian(a, b, output_matrix)
-        return p if correction is None else p + correction
+        return states[0, 1:] @ output_matrix.T, a[0], b[0]
 
     def admissible(delta: np.ndarray) -> np.ndarray:
         length = step_norm(delta, state.input_scale)
@@ -245,7 +229,7 @@ def predictive_delta(
     damping = FIRST_DAMPING
     accepted = False
     for _ in range(SOLVER_ITERATIONS):
-        p = jacobian(a, b)
+        p = lifted_jacobian(a, b, output_matrix)
         p = np.where(np.isfinite(p), p, 0.0)  # keep what is finite; the roll-out judges the rest
         with np.errstate(all="ignore"):
             step = norm_optimal_deltas(p, reference - output, w_bar, s_bar, [damping])[0]
@@ -264,7 +248,7 @@ def predictive_delta(
     if not accepted:
         # the model sees no better input (a degenerate fit); repeating the anchor would teach
         # it nothing, so take the first norm-optimal step, shortened to a quarter radius
-        p = jacobian(*predict(delta)[1:])
+        p = lifted_jacobian(*predict(delta)[1:], output_matrix)
         p = np.where(np.isfinite(p), p, 0.0)
         with np.errstate(all="ignore"):
             step = norm_optimal_deltas(p, reference - output, w_bar, s_bar, [FIRST_DAMPING])[0]
@@ -274,39 +258,6 @@ def predictive_delta(
             output = output + (p @ delta.reshape(-1)).reshape(output.shape)
             cost = weighted_cost(reference, output, w_bar)
     return delta, cost, damping, output
-
-
-def secant_correction(model: SteppableModel,
-                      steps: Sequence[Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
-                      output_matrix: np.ndarray) -> np.ndarray:
-    """The smallest linear correction ``K`` (Frobenius norm) that makes the model's anchored
-    prediction exact on the measured steps: ``K delta_i = y_i - y_pred_i`` for every step
-    ``delta_i = u_i - u_anchor_i`` (a multi-secant update, exact along the directions stepped).
-
-    Parameters
-    ----------
-    model : SteppableModel
-    steps : sequence of (u_anchor, x_anchor, u, x)
-    output_matrix : ndarray, shape (O, M)
-
-    Returns
-    -------
-    ndarray, shape (O N, R N)
-    """
-    deltas, misses = [], []
-    for u_anchor, x_anchor, u, x in steps:
-        delta = u - u_anchor
-        with np.errstate(all="ignore"):
-            states, _, _ = anchored_rollout(model, x_anchor, u_anchor, delta[None])
-        miss = (x[1:] - states[0, 1:]) @ output_matrix.T
-        if np.all(np.isfinite(miss)) and np.any(delta):
-            deltas.append(delta.reshape(-1))
-            misses.append(miss.reshape(-1))
-    if not deltas:
-        size = steps[0][2].size
-        return np.zeros((steps[0][3][1:].shape[0] * output_matrix.shape[0], size))
-    d, r = np.array(deltas).T, np.array(misses).T
-    return r @ np.linalg.pinv(d)
 
 
 @dataclass
@@ -338,13 +289,9 @@ class PredictiveRule(StepRule):
 
     name = "predictive"
     linear_mean = True
-    #: Correct the model's prediction by the secant of the last trials' measured changes.
-    secant = False
 
     def __init__(self) -> None:
         self.state: Optional[TrustState] = None
-        # (anchor input, anchor states, applied input, measured states) of the judged trials
-        self.steps: List[Tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         # trials that improved on their anchor (the probes included) and the others
         self.improving: List[Trial] = []
         self.others: List[Trial] = []
@@ -358,8 +305,6 @@ class PredictiveRule(StepRule):
         self.ratio = float("nan")
 
     def judge(self, problem: LearningProblem, trial: Trial) -> None:
-        self.steps = (self.steps + [(self.state.anchor_input, self.state.anchor_states,
-                                     trial.u, trial.x)])[-HISTORY_LENGTH:]
         self.state, self.ratio = after_trial(self.state, trial.index, trial.u, trial.x,
                                              problem.reference, problem.output_matrix)
         if self.state.anchor == trial.index:
@@ -394,11 +339,9 @@ class PredictiveRule(StepRule):
                                                       num_outputs, num_inputs, every_output=True)
             seconds["weights"] = seconds.get("weights", 0.0) + time.perf_counter() - start
             start = time.perf_counter()
-            correction = (secant_correction(attempt, self.steps, problem.output_matrix)
-                          if self.secant and self.steps else None)
             delta, predicted_cost, damping, predicted_next = predictive_delta(
                 attempt, state, problem.reference, problem.output_matrix, w_bar, s_bar,
-                problem.input_limits, correction)
+                problem.input_limits)
             seconds["step"] = seconds.get("step", 0.0) + time.perf_counter() - start
             change = (p_linear @ delta.reshape(-1)).reshape(-1, num_outputs)
             if np.any(np.sqrt(np.mean(change**2, axis=0)) > noise):
@@ -412,12 +355,3 @@ class PredictiveRule(StepRule):
                                   trust_radius=state.radius, ratio=self.ratio,
                                   anchor=state.anchor, linear_only=attempt is linear)
         return Proposal(u_next, report, None if attempt is model else attempt)
-
-
-class SecantPredictiveRule(PredictiveRule):
-    """:class:`PredictiveRule` whose model prediction is corrected by the multi-secant of the
-    last trials (:func:`secant_correction`)."""
-
-    name = "predictive_secant"
-    secant = True
-
