@@ -23,12 +23,17 @@ least-squares problem (``scipy.optimize.lsq_linear``), never by clipping the fre
 
 from __future__ import annotations
 
-from typing import Optional, Sequence, Tuple
+from typing import Optional, Sequence, Tuple, Union
 
 import numpy as np
 from scipy.linalg import solveh_banded
 from scipy.optimize import lsq_linear
 from scipy.sparse.linalg import ArpackError, LinearOperator, svds
+
+from .lifted_operator import LiftedJacobian
+
+#: A lifted Jacobian: the dense matrix or its operator (:mod:`.lifted_operator`).
+Lifted = Union[np.ndarray, LiftedJacobian]
 
 #: Below this smaller dimension a dense SVD is as fast as an iterative one.
 _DENSE_NORM_SIZE = 64
@@ -69,8 +74,19 @@ def spectral_norm(matrix: np.ndarray, block_shape: Tuple[int, int] = (0, 0)) -> 
         return float(np.linalg.norm(matrix, 2))
 
 
+def dense_block_norms(p: np.ndarray, num_outputs: int, num_inputs: int) -> Tuple[np.ndarray, np.ndarray]:
+    """Spectral norms of the row block of each output and the column block of each input of a
+    dense ``P`` (see :func:`autonomous_weights`), shapes ``(O,)`` and ``(R,)``."""
+    # contiguous copies: strided views make every Lanczos product several times slower
+    row_norms = np.array([spectral_norm(np.ascontiguousarray(p[o::num_outputs, :]), (1, num_inputs))
+                          for o in range(num_outputs)])
+    col_norms = np.array([spectral_norm(np.ascontiguousarray(p[:, r::num_inputs]), (num_outputs, 1))
+                          for r in range(num_inputs)])
+    return row_norms, col_norms
+
+
 def autonomous_weights(
-    p: np.ndarray, num_outputs: int, num_inputs: int
+    p: Lifted, num_outputs: int, num_inputs: int
 ) -> Tuple[np.ndarray, np.ndarray]:
     """Per-output and per-input weights from the spectral norms of the blocks of ``P``.
 
@@ -81,7 +97,8 @@ def autonomous_weights(
 
     Parameters
     ----------
-    p : ndarray, shape (O N, R N)
+    p : ndarray, shape (O N, R N), or LiftedJacobian
+        Dense ``P`` or its operator (block norms by Lanczos on products, never forming it).
     num_outputs : int
         ``O``.
     num_inputs : int
@@ -92,13 +109,14 @@ def autonomous_weights(
     w_bar : ndarray, shape (O,)
     s_bar : ndarray, shape (R,)
     """
-    if p.ndim != 2 or p.shape[0] % num_outputs or p.shape[1] % num_inputs:
-        raise ValueError(f"P of shape {p.shape} does not split into {num_outputs} x {num_inputs} blocks")
-    # contiguous copies: strided views make every Lanczos product several times slower
-    row_norms = np.array([spectral_norm(np.ascontiguousarray(p[o::num_outputs, :]), (1, num_inputs))
-                          for o in range(num_outputs)])
-    col_norms = np.array([spectral_norm(np.ascontiguousarray(p[:, r::num_inputs]), (num_outputs, 1))
-                          for r in range(num_inputs)])
+    if isinstance(p, LiftedJacobian):
+        if (p.num_outputs, p.num_inputs) != (num_outputs, num_inputs):
+            raise ValueError(f"P has {p.num_outputs} x {p.num_inputs} blocks, not {num_outputs} x {num_inputs}")
+        row_norms, col_norms = p.block_norms()
+    else:
+        if p.ndim != 2 or p.shape[0] % num_outputs or p.shape[1] % num_inputs:
+            raise ValueError(f"P of shape {p.shape} does not split into {num_outputs} x {num_inputs} blocks")
+        row_norms, col_norms = dense_block_norms(p, num_outputs, num_inputs)
     if not np.any(col_norms > 0.0):
         raise ValueError("P is zero: the model sees no effect of any input on any output")
     w_bar = np.where(row_norms > 0.0, 1.0 / np.where(row_norms > 0.0, row_norms, 1.0), 0.0)
@@ -244,8 +262,9 @@ def causal_operator(p: np.ndarray, num_outputs: int, num_inputs: int) -> LinearO
     return LinearOperator(p.shape, matvec=matvec, rmatvec=rmatvec, dtype=np.float64)
 
 
-def scaled_operator(p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray) -> Tuple:
-    """Products with ``A = W^1/2 P S^-1/2`` without forming it, skipping ``P``'s zero triangle.
+def scaled_operator(p: Lifted, w_bar: np.ndarray, s_bar: np.ndarray) -> Tuple:
+    """Products with ``A = W^1/2 P S^-1/2`` without forming it, skipping ``P``'s zero triangle
+    (dense ``P``) or by the recursions of a state-space :class:`.LiftedJacobian`.
 
     Returns
     -------
@@ -256,14 +275,17 @@ def scaled_operator(p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray) -> Tupl
     num_samples = p.shape[0] // w_bar.size
     row_scale = np.tile(np.sqrt(w_bar), num_samples)
     col_scale = np.tile(1.0 / np.sqrt(s_bar), num_samples)
-    operator = causal_operator(p, w_bar.size, s_bar.size)
+    if isinstance(p, LiftedJacobian):
+        operator = causal_operator(p.dense, w_bar.size, s_bar.size) if p.is_dense else p.linear_operator()
+    else:
+        operator = causal_operator(p, w_bar.size, s_bar.size)
     return (lambda z: row_scale * operator.matvec(col_scale * z),
             lambda w: col_scale * operator.rmatvec(row_scale * w),
             row_scale, col_scale)
 
 
 def norm_optimal_deltas(
-    p: np.ndarray,
+    p: Lifted,
     error: np.ndarray,
     w_bar: np.ndarray,
     s_bar: np.ndarray,
@@ -273,7 +295,8 @@ def norm_optimal_deltas(
 
     Parameters
     ----------
-    p : ndarray, shape (O N, R N)
+    p : ndarray, shape (O N, R N), or LiftedJacobian
+        Dense ``P`` or its operator.
     error : ndarray, shape (N, O)
         ``e = r - y``.
     w_bar : ndarray, shape (O,)
@@ -284,6 +307,10 @@ def norm_optimal_deltas(
     Returns
     -------
     ndarray, shape (len(dampings), N, R)
+
+    Notes
+    -----
+    ``p`` may be a dense ``P`` or a :class:`.LiftedJacobian`: the solver needs only products.
     """
     num_samples = error.shape[0]
     matvec, rmatvec, row_scale, col_scale = scaled_operator(p, w_bar, s_bar)
@@ -292,7 +319,7 @@ def norm_optimal_deltas(
 
 
 def bounded_norm_optimal_delta(
-    p: np.ndarray,
+    p: Lifted,
     error: np.ndarray,
     u: np.ndarray,
     w_bar: np.ndarray,
@@ -337,7 +364,7 @@ def bounded_norm_optimal_delta(
 
 
 def norm_optimal_step(
-    p: np.ndarray,
+    p: Lifted,
     error: np.ndarray,
     u: np.ndarray,
     w_bar: np.ndarray,
@@ -353,8 +380,8 @@ def norm_optimal_step(
 
     Parameters
     ----------
-    p : ndarray, shape (O N, R N)
-        Lifted Jacobian (the learned ``P`` or a true plant linearisation).
+    p : ndarray, shape (O N, R N), or LiftedJacobian
+        Lifted Jacobian (the learned ``P`` or a true plant linearisation), dense or as operator.
     error : ndarray, shape (N, O)
     u : ndarray, shape (N, R)
     w_bar : ndarray, shape (O,)
