@@ -118,17 +118,20 @@ def test_a_degenerate_jacobian_never_lets_a_non_finite_step_out():
     reference = smooth_reference(30, [0.3, -0.2], plant.c @ plant.x0)
     u = 0.1 * np.sin(np.arange(30)[:, None] * np.array([0.2, 0.3]))
     trials = [(u, plant.run_trial(u)), (2 * u, plant.run_trial(2 * u))]
-    real = learner_module.measured_linearisation
+    from aimole_core.lifted_operator import LiftedJacobian
+    from aimole_core.rollout import measured_linearisation
+
+    real = learner_module.measured_linear_operator
 
     def exploding(*args):
-        p = real(*args)
+        p = measured_linearisation(*args)
         p[-2:, :2] = np.inf  # what an unstable contact-stiff model produces over a long trial
-        return p * 1e300
+        return LiftedJacobian.from_dense(p * 1e300, 2, 2)
 
-    learner_module.measured_linearisation = exploding
+    learner_module.measured_linear_operator = exploding
     try:
         u_next, _, report = learning_update(trials, reference, plant.c, None, "trust_region", 0)
     finally:
-        learner_module.measured_linearisation = real
+        learner_module.measured_linear_operator = real
     assert np.all(np.isfinite(u_next))
     assert np.isfinite(report.damping) and 0.0 < report.step_scale <= 1.0

@@ -39,7 +39,8 @@ from .norm_optimal import (autonomous_weights, bounded_norm_optimal_delta, norm_
                            within_limits)
 from .predictive_step import (TrustState, after_trial, initial_state, model_trials,
                               predictive_delta, step_norm)
-from .rollout import measured_linearisation, rollout_with_jacobian
+from .lifted_operator import finite_part
+from .rollout import measured_linear_operator, rollout_with_operator
 from .trust_region import TrialContext, trust_region_damping
 from .validation import (as_finite_array, check_shape, validate_input_limits, validate_mode,
                          validate_output_matrix, validate_reference, validate_sample_time)
@@ -171,16 +172,15 @@ def learning_update(
     seconds["fit"] = time.perf_counter() - start
 
     start = time.perf_counter()
-    y_hat, p_rollout = rollout_with_jacobian(model, x[0], u, output_matrix)
+    y_hat, p_rollout = rollout_with_operator(model, x[0], u, output_matrix)
     # paper: linearise along the open-loop roll-out; trust region: at the measured states
-    p = p_rollout if mode == "paper" else measured_linearisation(model, x, u, output_matrix)
+    p = p_rollout if mode == "paper" else measured_linear_operator(model, x, u, output_matrix)
     seconds["rollout"] = time.perf_counter() - start
 
     start = time.perf_counter()
-    if not np.all(np.isfinite(p)):
-        # a degenerate (e.g. unstable, contact-stiff) model: keep what is finite, so the step
-        # stays finite and the trust region judges it by the roll-out
-        p = np.where(np.isfinite(p), p, 0.0)
+    # a degenerate (e.g. unstable, contact-stiff) model: keep what is finite, so the step
+    # stays finite and the trust region judges it by the roll-out
+    p = finite_part(p)
     w_bar, s_bar = _autonomous_weights_or_ones(p, num_outputs, u.shape[1])
     seconds["weights"] = time.perf_counter() - start
 
@@ -251,13 +251,13 @@ def predictive_update(
     # linear part alone then still gives a direction.
     linear = model.linear_only()
     start = time.perf_counter()
-    p_model, p_linear = (measured_linearisation(m, state.anchor_states, state.anchor_input,
+    p_model, p_linear = (measured_linear_operator(m, state.anchor_states, state.anchor_input,
                                                 output_matrix) for m in (model, linear))
     seconds["rollout"] = time.perf_counter() - start
     noise = np.zeros(num_outputs) if noise_std is None else np.asarray(noise_std, dtype=float)
     for attempt, p in ((model, p_model), (linear, p_linear)):
         start = time.perf_counter()
-        w_bar, s_bar = _autonomous_weights_or_ones(np.where(np.isfinite(p), p, 0.0), num_outputs,
+        w_bar, s_bar = _autonomous_weights_or_ones(finite_part(p), num_outputs,
                                                    num_inputs, every_output=True)
         seconds["weights"] = seconds.get("weights", 0.0) + time.perf_counter() - start
         start = time.perf_counter()

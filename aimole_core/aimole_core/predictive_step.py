@@ -36,7 +36,8 @@ from typing import List, Optional, Tuple
 import numpy as np
 
 from .norm_optimal import norm_optimal_deltas
-from .rollout import SteppableModel, anchored_rollout, lifted_jacobian
+from .lifted_operator import finite_part, lifted_operator
+from .rollout import SteppableModel, anchored_rollout
 
 #: Levenberg-Marquardt iterations on the model per trial.
 SOLVER_ITERATIONS = 12
@@ -228,8 +229,7 @@ def predictive_delta(
     damping = FIRST_DAMPING
     accepted = False
     for _ in range(SOLVER_ITERATIONS):
-        p = lifted_jacobian(a, b, output_matrix)
-        p = np.where(np.isfinite(p), p, 0.0)  # keep what is finite; the roll-out judges the rest
+        p = finite_part(lifted_operator(a, b, output_matrix))  # the roll-out judges the rest
         with np.errstate(all="ignore"):
             step = norm_optimal_deltas(p, reference - output, w_bar, s_bar, [damping])[0]
         if not np.all(np.isfinite(step)):
@@ -247,8 +247,7 @@ def predictive_delta(
     if not accepted:
         # the model sees no better input (a degenerate fit); repeating the anchor would teach
         # it nothing, so take the first norm-optimal step, shortened to a quarter radius
-        p = lifted_jacobian(*predict(delta)[1:], output_matrix)
-        p = np.where(np.isfinite(p), p, 0.0)
+        p = finite_part(lifted_operator(*predict(delta)[1:], output_matrix))
         with np.errstate(all="ignore"):
             step = norm_optimal_deltas(p, reference - output, w_bar, s_bar, [FIRST_DAMPING])[0]
         length = step_norm(step, state.input_scale) if np.all(np.isfinite(step)) else 0.0

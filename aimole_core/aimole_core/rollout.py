@@ -23,6 +23,7 @@ from typing import Optional, Protocol, Tuple
 
 import numpy as np
 
+from .lifted_operator import LiftedJacobian, lifted_operator
 
 #: Steps per roll-out at which the GP variance is evaluated (interpolated in between).
 VARIANCE_POINTS = 128
@@ -128,6 +129,21 @@ def rollout_with_jacobian(
     return states[0, 1:] @ output_matrix.T, lifted_jacobian(a[0], b[0], output_matrix)
 
 
+def rollout_with_operator(
+    model: SteppableModel, x0: np.ndarray, inputs: np.ndarray, output_matrix: np.ndarray
+) -> Tuple[np.ndarray, LiftedJacobian]:
+    """As :func:`rollout_with_jacobian`, with ``P`` as a :class:`.LiftedJacobian` (dense only
+    for short trials, :func:`.lifted_operator.lifted_operator`).
+
+    Returns
+    -------
+    y_hat : ndarray, shape (N, O)
+    p : LiftedJacobian
+    """
+    states, a, b = rollout(model, x0, inputs[None])
+    return states[0, 1:] @ output_matrix.T, lifted_operator(a[0], b[0], output_matrix)
+
+
 def anchored_rollout(
     model: SteppableModel, x_measured: np.ndarray, u: np.ndarray, deltas: np.ndarray
 ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -184,6 +200,21 @@ def measured_linearisation(
     """
     _, a, b = model.step(x_measured[:-1], u)
     return lifted_jacobian(a, b, output_matrix)
+
+
+def measured_linear_operator(
+    model: SteppableModel, x_measured: np.ndarray, u: np.ndarray, output_matrix: np.ndarray
+) -> LiftedJacobian:
+    """:func:`measured_linearisation` as a :class:`.LiftedJacobian` (matrix-free above
+    :data:`.lifted_operator.DENSE_MAX_SAMPLES` samples).
+
+    Returns
+    -------
+    LiftedJacobian
+        Shape ``(O N, R N)``.
+    """
+    _, a, b = model.step(x_measured[:-1], u)
+    return lifted_operator(a, b, output_matrix)
 
 
 def sampled_latent_variance(
