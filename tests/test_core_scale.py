@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 
-import aimole_core.lifted_operator as lifted_module
+lifted_module = importlib.import_module("aimole_core.lifted_operator")
+rollout_module = importlib.import_module("aimole_core.rollout")  # the package exports a function of that name
 from aimole_core import AIMOLE, MODES
-from core_plants import NonlinearPlant3, one_blas_thread  # noqa: F401 (autouse fixture)
+from core_plants import NonlinearPlant3, one_blas_thread, single_blas_thread  # noqa: F401 (autouse fixture)
 
 N = 300
 LEARNING_UPDATES = 3
@@ -31,9 +34,13 @@ def test_matrix_free_update_equals_the_dense_one_at_n_300(mode, monkeypatch):
     while compared < LEARNING_UPDATES:
         u = dense_learner.next_input()
         x = plant.run_trial(u)
+        # the dense path: dense P and the batched model step in every roll-out
         monkeypatch.setattr(lifted_module, "DENSE_MAX_SAMPLES", 10**9)
+        monkeypatch.setattr(rollout_module, "FUSED_MIN_SAMPLES", 10**9)
         dense_learner.observe(u, x)
+        # the long-trial path: matrix-free P and the fused single-point step
         monkeypatch.setattr(lifted_module, "DENSE_MAX_SAMPLES", 0)
+        monkeypatch.setattr(rollout_module, "FUSED_MIN_SAMPLES", 0)
         free_learner.observe(u, x)
         if dense_learner.phase == "learning":
             expected, got = dense_learner.next_input(), free_learner.next_input()
@@ -45,3 +52,62 @@ def test_matrix_free_update_equals_the_dense_one_at_n_300(mode, monkeypatch):
                 assert np.linalg.norm(got - expected) <= 1e-5 * step, (mode, compared)
             compared += 1
     assert dense_learner.normalized_errors == free_learner.normalized_errors
+
+
+@pytest.fixture(scope="module")
+def long_trial_model():
+    from aimole_core.dynamics_model import GPDynamicsModel
+
+    plant = NonlinearPlant3(sample_time=0.01)
+    rng = np.random.default_rng(3)
+    trials = []
+    for k in range(3):
+        t = np.arange(150)[:, None]
+        u = 0.5 * np.sin(t * np.array([0.05, 0.08, 0.12]) + k) + 0.05 * rng.standard_normal((150, 3))
+        trials.append((u, plant.run_trial(u)))
+    # DTC predictor (450 points, 100 centres), as on long trials
+    with single_blas_thread():  # module fixtures run outside the autouse one-thread fixture
+        model = GPDynamicsModel(6, 3, max_hyper_points=100, max_centres=100, linear_mean=True).fit(trials)
+    return model, plant, trials
+
+
+def test_fused_single_point_step_equals_the_batched_step_and_finite_differences(long_trial_model):
+    model, _, trials = long_trial_model
+    u, x = trials[1]
+    assert model.gps[0].sparse
+    xs, us = x[10:14] + 0.01, u[10:14] - 0.02
+    out, a, b = model.step(xs, us)
+    for k in range(4):
+        jac = np.empty((6, 9))
+        np.testing.assert_allclose(model.step_one(xs[k], us[k], jac), out[k], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(jac[:, :6], a[k], rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(jac[:, 6:], b[k], rtol=1e-8, atol=1e-10)
+        # independent truth: central differences of the fused mean itself
+        h = 1e-4  # the DTC sum rounds at ~1e-10 of the state: no smaller step
+        v = np.concatenate([xs[k], us[k]])
+        fd = np.column_stack([
+            (model.step_one((v + h * e)[:6], (v + h * e)[6:], np.empty((6, 9)))
+             - model.step_one((v - h * e)[:6], (v - h * e)[6:], np.empty((6, 9)))) / (2 * h)
+            for e in np.eye(9)])
+        np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6 * np.abs(jac).max())
+    # the linear part alone (zero GP weights) is its own fused model
+    linear = model.linear_only()
+    jac = np.empty((6, 9))
+    np.testing.assert_allclose(linear.step_one(xs[0], us[0], jac), linear.step(xs[:1], us[:1])[0][0],
+                               rtol=1e-12, atol=1e-14)
+
+
+def test_fused_anchored_rollout_reproduces_the_trial_and_matches_the_batched_one(long_trial_model, monkeypatch):
+    from aimole_core.rollout import anchored_rollout
+
+    model, _, trials = long_trial_model
+    u, x = trials[-1]
+    monkeypatch.setattr(rollout_module, "FUSED_MIN_SAMPLES", 0)
+    states, _, _ = anchored_rollout(model, x, u, np.zeros((1,) + u.shape))
+    assert np.array_equal(states[0], x)  # exactly: the base comes from the same arithmetic
+    delta = 0.05 * np.sin(np.arange(u.shape[0])[:, None] * np.array([0.05, 0.02, 0.04]))[None]
+    fused = anchored_rollout(model, x, u, delta)
+    monkeypatch.setattr(rollout_module, "FUSED_MIN_SAMPLES", 10**9)
+    batched = anchored_rollout(model, x, u, delta)
+    for got, expected in zip(fused, batched):
+        np.testing.assert_allclose(got, expected, rtol=1e-7, atol=1e-9)

@@ -170,6 +170,8 @@ class GPDynamicsModel:
         linear = copy.copy(self)
         linear.weights = np.zeros_like(self.weights)
         linear.y_mean = np.zeros_like(self.y_mean)
+        linear._single_cache = None
+        linear._measured_memo = None
         return linear
 
     def use_gps(self, gps: List[GaussianProcess]) -> "GPDynamicsModel":
@@ -179,6 +181,8 @@ class GPDynamicsModel:
         length scales are stacked once here for vectorised steps.
         """
         self.gps = gps
+        self._single_cache: Optional[Tuple[np.ndarray, ...]] = None
+        self._measured_memo: Optional[Tuple[np.ndarray, ...]] = None
         first = gps[0]
         self.x_mean, self.x_std, self.centres = first.x_mean, first.x_std, first.centres
         self.weights = np.stack([gp.weights for gp in gps], axis=1)
@@ -229,6 +233,8 @@ class GPDynamicsModel:
             ``d x_next / d u``.
         """
         self._require_fit()
+        if x.shape[0] == 1:
+            return self._step_single(x[0], u[0])
         v = (np.hstack([x, u]) - self.x_mean) / self.x_std
         mean_n, grad_n = se_mean_and_gradient(v, self.centres, self.weights, self.inv_sq_lengths,
                                               self.signal_variances)
@@ -240,6 +246,101 @@ class GPDynamicsModel:
             out = out + x
             a = a + np.eye(self.num_states)[None]
         return out, a, b
+
+    def measured_step(self, x_measured: np.ndarray, u: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`step` at every measured sample, ``step(x_measured[:-1], u)``, remembered for
+        the last trajectory: the anchored roll-outs of one update all start from it.
+
+        Evaluated with :meth:`step_one`, the arithmetic of the single-trajectory roll-out, so
+        that an anchored roll-out with ``delta = 0`` reproduces the measured trial exactly.
+
+        Parameters
+        ----------
+        x_measured : ndarray, shape (N+1, M)
+        u : ndarray, shape (N, R)
+
+        Returns
+        -------
+        x_next, a, b
+            As for :meth:`step` (read-only arrays shared between calls).
+        """
+        memo = self._measured_memo
+        if memo is not None and memo[0].shape == x_measured.shape and memo[1].shape == u.shape \
+                and np.array_equal(memo[0], x_measured) and np.array_equal(memo[1], u):
+            return memo[2]
+        self._require_fit()
+        num_samples, m = u.shape[0], self.num_states
+        out = np.empty((num_samples, m))
+        jacobians = np.empty((num_samples, m, m + self.num_inputs))
+        for n in range(num_samples):
+            out[n] = self.step_one(x_measured[n], u[n], jacobians[n])
+        result = (out, jacobians[:, :, :m], jacobians[:, :, m:])
+        for array in result:
+            array.setflags(write=False)
+        self._measured_memo = (np.array(x_measured, copy=True), np.array(u, copy=True), result)
+        return result
+
+    def _single_constants(self) -> Tuple[np.ndarray, ...]:
+        """Constants of :meth:`_step_single` (reset by :meth:`use_gps` and :meth:`linear_only`)."""
+        if self._single_cache is None:
+            dim = self.num_states + self.num_inputs
+            # a last column of ones in the differences makes one product give the gradient
+            # sums and the means together
+            centres = np.zeros((self.centres.shape[0], dim + 1))
+            centres[:, :dim] = self.centres
+            exponent = np.zeros((dim + 1, self.num_states))
+            exponent[:dim] = -0.5 * self.inv_sq_lengths.T
+            scaled_weights = self.weights * self.signal_variances  # (p, M)
+            gradient_scale = -self.inv_sq_lengths * (self.y_std[:, None] / self.x_std[None, :])
+            gain_t = np.ascontiguousarray(self.linear_gain.T)  # (M, D)
+            buffer = np.ones(dim + 1)  # normalised [x; u; 1] of the current point
+            self._identity = np.eye(self.num_states)
+            self._single_cache = (centres, exponent, scaled_weights, gradient_scale, gain_t,
+                                  self.y_mean + self.linear_offset, self.x_mean, 1.0 / self.x_std,
+                                  buffer)
+        return self._single_cache
+
+    def _step_single(self, x: np.ndarray, u: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`step` for one point (see :meth:`step_one`)."""
+        jac = np.empty((self.num_states, self.num_states + self.num_inputs))
+        out = self.step_one(x, u, jac)
+        m = self.num_states
+        return out[None], jac[None, :, :m].copy(), jac[None, :, m:].copy()
+
+    def step_one(self, x: np.ndarray, u: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
+        """Mean next state of one (state, input) pair; ``[df/dx, df/du]`` written to ``jacobian``.
+
+        The roll-outs' sequential case: the arithmetic of :meth:`step` fused into a handful of
+        numpy calls, since for one point the batched path's per-call overhead dominates (on
+        the simulated SCARA, M = 4 and 300 centres, about 4x faster per step).
+
+        Parameters
+        ----------
+        x : ndarray, shape (M,)
+        u : ndarray, shape (R,)
+        jacobian : ndarray, shape (M, M + R)
+            Output: ``d x_next / d [x; u]``.
+
+        Returns
+        -------
+        ndarray, shape (M,)
+        """
+        centres, exponent, scaled_weights, gradient_scale, gain_t, offset, x_mean, inv_std, buffer = \
+            self._single_constants()
+        m = self.num_states
+        v = np.concatenate((x, u))
+        np.multiply(v - x_mean, inv_std, out=buffer[:-1])  # buffer[-1] stays 1
+        diff = buffer - centres  # (p, D + 1), last column 1
+        kern = np.exp((diff * diff) @ exponent)  # (p, M); the ones column has exponent 0
+        kern *= scaled_weights
+        moments = kern.T @ diff  # (M, D + 1): gradient sums, and the means in the last column
+        np.multiply(gradient_scale, moments[:, :-1], out=jacobian)
+        jacobian += gain_t
+        out = offset + self.y_std * moments[:, -1] + gain_t @ v
+        if self.increments:
+            out += x
+            jacobian[:, :m] += self._identity
+        return out
 
     def latent_variance(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Predictive variance of each state GP's latent function (no noise), original units.

@@ -27,6 +27,12 @@ from .lifted_operator import LiftedJacobian, lifted_operator
 
 #: Steps per roll-out at which the GP variance is evaluated (interpolated in between).
 VARIANCE_POINTS = 128
+#: From this many samples on, single-trajectory roll-outs use the model's fused one-point step
+#: (``step_one``), about 4x faster per step. It rounds differently from the batched ``step``
+#: (relative 1e-11 on the simulated SCARA, where the DTC weights' sum cancels by 1e9), and the
+#: predictive mode's path over trials can be that sensitive on a stiff plant, so short trials
+#: keep the batched arithmetic and their results.
+FUSED_MIN_SAMPLES = 251
 
 
 class SteppableModel(Protocol):
@@ -46,6 +52,11 @@ class SteppableModel(Protocol):
     def prior_variances(self) -> np.ndarray:
         """Latent variance far from the data, per state."""
         ...
+
+    # Optional, used when present (GPDynamicsModel has both): ``step_one(x, u, jacobian)``, one
+    # point's mean next state with ``[df/dx, df/du]`` written to ``jacobian``, and
+    # ``measured_step(x_measured, u)``, ``step`` at every measured sample from that same
+    # arithmetic, remembered for the last trajectory.
 
 
 def rollout(
@@ -175,13 +186,24 @@ def anchored_rollout(
         ``A_n`` along each predicted trajectory.
     b : ndarray, shape (K, N, M, R)
     """
-    base, _, _ = model.step(x_measured[:-1], u)
     count, num_samples, num_inputs = deltas.shape
     m = x_measured.shape[1]
     states = np.empty((count, num_samples + 1, m))
+    states[:, 0] = x_measured[0]
+    step_one = getattr(model, "step_one", None)
+    if count == 1 and step_one is not None and num_samples >= FUSED_MIN_SAMPLES:
+        # one trajectory (the predictive mode's iterations): the fused single-point step, and
+        # its base from the same arithmetic (remembered over the update's roll-outs)
+        base = model.measured_step(x_measured, u)[0]
+        jacobians = np.empty((num_samples, m, m + num_inputs))
+        inputs = u + deltas[0]
+        trajectory = states[0]
+        for n in range(num_samples):
+            trajectory[n + 1] = x_measured[n + 1] + (step_one(trajectory[n], inputs[n], jacobians[n]) - base[n])
+        return states, jacobians[None, :, :, :m], jacobians[None, :, :, m:]
+    base, _, _ = model.step(x_measured[:-1], u)
     a = np.empty((count, num_samples, m, m))
     b = np.empty((count, num_samples, m, num_inputs))
-    states[:, 0] = x_measured[0]
     for n in range(num_samples):
         nxt, a[:, n], b[:, n] = model.step(states[:, n], u[n] + deltas[:, n])
         states[:, n + 1] = x_measured[n + 1] + (nxt - base[n])
@@ -213,7 +235,11 @@ def measured_linear_operator(
     LiftedJacobian
         Shape ``(O N, R N)``.
     """
-    _, a, b = model.step(x_measured[:-1], u)
+    measured_step = getattr(model, "measured_step", None)
+    if measured_step is not None and u.shape[0] >= FUSED_MIN_SAMPLES:
+        _, a, b = measured_step(x_measured, u)  # the roll-outs' arithmetic, remembered
+    else:
+        _, a, b = model.step(x_measured[:-1], u)
     return lifted_operator(a, b, output_matrix)
 
 
