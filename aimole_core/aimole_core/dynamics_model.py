@@ -233,8 +233,6 @@ class GPDynamicsModel:
             ``d x_next / d u``.
         """
         self._require_fit()
-        if x.shape[0] == 1:
-            return self._step_single(x[0], u[0])
         v = (np.hstack([x, u]) - self.x_mean) / self.x_std
         mean_n, grad_n = se_mean_and_gradient(v, self.centres, self.weights, self.inv_sq_lengths,
                                               self.signal_variances)
@@ -281,7 +279,7 @@ class GPDynamicsModel:
         return result
 
     def _single_constants(self) -> Tuple[np.ndarray, ...]:
-        """Constants of :meth:`_step_single` (reset by :meth:`use_gps` and :meth:`linear_only`)."""
+        """Constants of :meth:`step_one` (reset by :meth:`use_gps` and :meth:`linear_only`)."""
         if self._single_cache is None:
             dim = self.num_states + self.num_inputs
             # a last column of ones in the differences makes one product give the gradient
@@ -299,13 +297,6 @@ class GPDynamicsModel:
                                   self.y_mean + self.linear_offset, self.x_mean, 1.0 / self.x_std,
                                   buffer)
         return self._single_cache
-
-    def _step_single(self, x: np.ndarray, u: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`step` for one point (see :meth:`step_one`)."""
-        jac = np.empty((self.num_states, self.num_states + self.num_inputs))
-        out = self.step_one(x, u, jac)
-        m = self.num_states
-        return out[None], jac[None, :, :m].copy(), jac[None, :, m:].copy()
 
     def step_one(self, x: np.ndarray, u: np.ndarray, jacobian: np.ndarray) -> np.ndarray:
         """Mean next state of one (state, input) pair; ``[df/dx, df/du]`` written to ``jacobian``.
