@@ -1,215 +1,211 @@
-"""Wall time of one AI-MOLE learner update versus N, its split, and scikit-learn side by side.
+"""Wall time and memory of the learner's update versus trial length, on the simulated SCARA at 1 kHz.
 
-Plant: the planar two-link arm of ``two_link_plant.py`` (M = 4 states, R = O = 2), H = 3
-trials of band-limited torques close to each other (as consecutive ILC trials are), measurement
-noise 1e-4 on every state. For each N it prints:
+Workload (issue 11): ``sim_scara.ScaraArm(ScaraParams(), sample_time=0.001)`` with its default
+encoder noise, the ``reach_and_inject`` reference stretched to the trial length (N samples =
+N ms; below the generator's 0.5 s minimum the 0.5 s motion is resampled to N samples), torque
+limits ``ScaraParams.torque_limits``, the default learner mode, and real trials: the learner's
+own probes, then learning trials through the arm. Every ``N`` runs in a fresh process (so its
+peak resident memory is its own), with one BLAS thread.
 
-* the time of one full update (fit all GPs, roll out + Jacobian, weights, step) in both modes,
-  as on every learning trial after the first (hyperparameters warm-started from the previous
-  fit), and the first update's time (cold start);
-* scikit-learn's ``GaussianProcessRegressor`` (same kernel, same normalisation, one L-BFGS run
-  per GP) fitted (a) on the same hyperparameter subset our fit uses and (b) on all 3N points:
-  measured where it finishes in reasonable time (N = 300 by default), otherwise estimated as
-  (evaluations it needed at N = 300) x (measured time of one evidence+gradient evaluation);
-* the accuracy cost of the fast scheme (hyperparameters on a subset, DTC predictor with
-  ``MAX_CENTRES`` inducing inputs) against the exact GP on all 3N points with the same
-  hyperparameters: relative differences of the roll-out, of ``P`` and of the paper step.
+Printed per ``N``:
 
-Run: ``OPENBLAS_NUM_THREADS=1 PYTHONPATH=aimole_core .venv/bin/python benchmarks/learner_update.py``
-(one BLAS thread: on a loaded 2-core machine threaded BLAS is several times slower).
+* the first learning update (cold hyperparameter search) and the warm ones (median of
+  ``--warm`` updates), each as wall time of ``AIMOLE.observe`` and as a multiple of the trial's
+  duration, and the warm median's split into fit, roll-out/Jacobian, weights and step
+  (``UpdateReport.seconds``);
+* memory: the tracemalloc peak of one further warm update (numpy's buffers are traced; that
+  update is not timed) and the process's peak resident set size (``ru_maxrss``) growth over
+  the whole run (the simulator's trajectories included), beside the size a dense ``P`` would
+  have;
+* the growth exponents (log-log slopes) of the warm update time and of the update's memory
+  between ``N = 1000`` and the largest ``N``.
+
+Then one seed of learning curves on ``reach_and_inject`` (3 s trial) at 100 Hz and at 1 kHz,
+15 trials each, and eps at trial 15 of both.
+
+Run: ``PYTHONPATH=aimole_core:sim_scara .venv/bin/python benchmarks/learner_update.py``
+(``--sizes``, ``--warm``, ``--no-curves``).
 """
 
 from __future__ import annotations
 
 import os
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# one BLAS thread, set before numpy loads: on a loaded 2-core machine threads only contend
+os.environ["OPENBLAS_NUM_THREADS"] = "1"
+os.environ["OMP_NUM_THREADS"] = "1"
 
 import argparse  # noqa: E402
+import json  # noqa: E402
+import resource  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-import warnings  # noqa: E402
+import tracemalloc  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "aimole_core"))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "aimole_core"))
+sys.path.insert(0, str(ROOT / "sim_scara"))
 
-from two_link_plant import TwoLinkArm, reference_motion  # noqa: E402
+from aimole_core import AIMOLE  # noqa: E402
+from sim_scara import ScaraArm, ScaraParams, reference_motions  # noqa: E402
 
-from aimole_core.dynamics_model import GPDynamicsModel  # noqa: E402
-from aimole_core.excitation import lowpass_noise  # noqa: E402
-from aimole_core.gaussian_process import GaussianProcess, evenly_spaced_indices  # noqa: E402
-from aimole_core.learner import (HISTORY_LENGTH, MAX_CENTRES, MAX_HYPER_POINTS,  # noqa: E402
-                                 learning_update, predictive_update)
-from aimole_core.predictive_step import initial_state  # noqa: E402
-from aimole_core.norm_optimal import autonomous_weights, norm_optimal_step  # noqa: E402
-from aimole_core.rollout import rollout_with_jacobian  # noqa: E402
-
-# scikit-learn is only timed here; its hyperparameters at its bounds do not change the timing.
-warnings.filterwarnings("ignore", module="sklearn")
-
-SAMPLE_TIME = 0.01
-NOISE = 1e-4
+SAMPLE_TIME = 0.001
+MOTION = "reach_and_inject"
+MIN_DURATION = 0.5  # the reference generator's shortest trial
 
 
-def trials_for(num_samples: int, seed: int = 0):
-    """H trials of torques near one band-limited base input, measured with noise."""
-    plant = TwoLinkArm(SAMPLE_TIME, noise_std=NOISE, seed=seed)
-    rng = np.random.default_rng(seed)
-    base = 0.3 * lowpass_noise(num_samples, 2, 1.5, SAMPLE_TIME, rng)
-    trials = []
-    for _ in range(HISTORY_LENGTH):
-        u = base + 0.05 * lowpass_noise(num_samples, 2, 1.5, SAMPLE_TIME, rng)
-        trials.append((u, plant.run_trial(u)))
-    return trials, reference_motion(num_samples, SAMPLE_TIME), plant.output_matrix
+def stretched_reference(num_samples: int, sample_time: float = SAMPLE_TIME) -> np.ndarray:
+    """``reach_and_inject`` over ``num_samples`` samples (the whole motion in the trial)."""
+    duration = num_samples * sample_time
+    if duration >= MIN_DURATION:
+        reference = reference_motions(sample_time=sample_time, duration=duration)[MOTION]
+    else:  # the 0.5 s motion sampled N times: the same path, faster
+        reference = reference_motions(sample_time=MIN_DURATION / num_samples, duration=MIN_DURATION)[MOTION]
+    assert reference.shape == (num_samples, 2)
+    return reference
 
 
-def sklearn_gp(dim: int):
-    from sklearn.gaussian_process import GaussianProcessRegressor
-    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
-
-    kernel = (ConstantKernel(1.0, (1e-4, 1e6)) * RBF(np.ones(dim), (1e-2, 1e3))
-              + WhiteKernel(1e-2, (1e-6, 1e1)))
-    return GaussianProcessRegressor(kernel, normalize_y=True, alpha=0.0, n_restarts_optimizer=0)
+def maxrss_bytes() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: kilobytes
 
 
-def sklearn_fit_seconds(regressors, targets, subset=None):
-    """Time to fit one sklearn GP per state; also returns the evidence evaluations used."""
-    counts, start = [], time.perf_counter()
-    for m in range(targets.shape[1]):
-        x, y = regressors, targets[:, m]
-        if subset is not None:
-            x, y = x[subset], y[subset]
-        x = (x - x.mean(0)) / np.where(x.std(0) > 0, x.std(0), 1.0)
-        gp = sklearn_gp(x.shape[1])
-        calls = [0]
-        original = gp.log_marginal_likelihood
-
-        def counted(theta=None, eval_gradient=False, clone_kernel=True, _orig=original):
-            calls[0] += 1
-            return _orig(theta, eval_gradient, clone_kernel)
-
-        gp.log_marginal_likelihood = counted
-        gp.fit(x, y)
-        counts.append(calls[0])
-    return time.perf_counter() - start, counts
-
-
-def sklearn_eval_seconds(regressors, targets):
-    """One evidence + gradient evaluation of sklearn on all points, first state."""
-    x = (regressors - regressors.mean(0)) / regressors.std(0)
-    y = targets[:, 0]
-    gp = sklearn_gp(x.shape[1])
-    gp.optimizer = None
-    gp.fit(x[:50], y[:50])
-    gp.X_train_, gp.y_train_ = x, (y - y.mean()) / y.std()
-    start = time.perf_counter()
-    gp.log_marginal_likelihood(gp.kernel_.theta, eval_gradient=True)
-    return time.perf_counter() - start
-
-
-def exact_twin(model: GPDynamicsModel, trials) -> GPDynamicsModel:
-    """The same model (same hyperparameters) with the exact GP on all points as predictor."""
-    regressors, targets = model.training_data(trials, model.increments)
-    twin = GPDynamicsModel(model.num_states, model.num_inputs, max_centres=regressors.shape[0] + 1)
-    gps = []
-    for m, gp in enumerate(model.gps):
-        exact = GaussianProcess(gp.hyperparameters, predictor="exact")
-        gps.append(exact.fit(regressors, targets[:, m]))
-    return twin.use_gps(gps)
+def measure(num_samples: int, warm: int, seed: int = 0) -> dict:
+    """Probes, the cold update and ``warm`` timed warm updates, then one traced update."""
+    params = ScaraParams()
+    arm = ScaraArm(params, sample_time=SAMPLE_TIME, seed=seed)
+    limits = np.array(params.torque_limits)
+    reference = stretched_reference(num_samples)
+    learner = AIMOLE(reference, arm.output_matrix, SAMPLE_TIME, input_limits=(-limits, limits), seed=seed)
+    rss_start = maxrss_bytes()
+    updates = []
+    probes = 0
+    while len(updates) < 1 + warm + 1:
+        u = learner.next_input()
+        x = arm.run_trial(u)
+        traced = len(updates) == 1 + warm
+        if traced:
+            tracemalloc.start()
+        start = time.perf_counter()
+        learner.observe(u, x)
+        seconds = time.perf_counter() - start
+        if traced:
+            _, peak = tracemalloc.get_traced_memory()
+            tracemalloc.stop()
+        if learner.phase != "learning":
+            probes += 1
+            continue
+        record = {"seconds": seconds, "split": dict(learner.last_report.seconds),
+                  "eps": learner.normalized_errors[-1]}
+        if traced:
+            record["traced_peak"] = peak
+        updates.append(record)
+    return {"n": num_samples, "probes": probes, "updates": updates,
+            "rss_growth": maxrss_bytes() - rss_start}
 
 
-def relative(a, b):
-    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+def learning_curve(sample_time: float, trials: int = 15, duration: float = 3.0, seed: int = 0) -> dict:
+    params = ScaraParams()
+    arm = ScaraArm(params, sample_time=sample_time, seed=seed)
+    limits = np.array(params.torque_limits)
+    reference = reference_motions(sample_time=sample_time, duration=duration)[MOTION]
+    learner = AIMOLE(reference, arm.output_matrix, sample_time, input_limits=(-limits, limits), seed=seed)
+    seconds = []
+    for _ in range(trials):
+        u = learner.next_input()
+        x = arm.run_trial(u)
+        start = time.perf_counter()
+        learner.observe(u, x)
+        if learner.phase == "learning":
+            seconds.append(time.perf_counter() - start)
+    return {"sample_time": sample_time, "n": reference.shape[0], "eps": learner.normalized_errors,
+            "update_seconds": seconds}
+
+
+def child(args: argparse.Namespace) -> None:
+    if args.curve is not None:
+        print(json.dumps(learning_curve(args.curve)))
+    else:
+        print(json.dumps(measure(args.child, args.warm)))
+
+
+def run_child(*extra: str) -> dict:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "aimole_core"), str(ROOT / "sim_scara")]))
+    out = subprocess.run([sys.executable, __file__, *extra], check=True, capture_output=True, text=True, env=env)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def slope(x0: float, y0: float, x1: float, y1: float) -> float:
+    return float(np.log(y1 / y0) / np.log(x1 / x0))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[300, 1000, 2000])
-    parser.add_argument("--full-sklearn-max", type=int, default=300,
-                        help="largest N for which sklearn is fitted on all 3N points (else estimated)")
-    parser.add_argument("--exact-max", type=int, default=1000,
-                        help="largest N for the accuracy comparison with the exact GP")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[300, 1000, 3000, 5000])
+    parser.add_argument("--warm", type=int, default=4, help="timed warm updates per N (median)")
+    parser.add_argument("--no-curves", action="store_true", help="skip the 100 Hz / 1 kHz learning curves")
+    parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--curve", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.child is not None or args.curve is not None:
+        child(args)
+        return
 
-    rows, accuracy, evals_per_fit = [], [], None
+    from aimole_core.learner import MAX_CENTRES, MAX_HYPER_POINTS
+    from aimole_core.lifted_operator import DENSE_MAX_SAMPLES
+
+    rows = []
     for n in args.sizes:
-        trials, reference, c = trials_for(n)
-        timings = {}
-        # a cold fit (first learning trial) provides the warm start every later trial has
-        start = time.perf_counter()
-        _, cold_model, _ = learning_update(trials, reference, c, None, "paper", seed=0)
-        cold_seconds = time.perf_counter() - start
-        for mode in ("trust_region", "paper"):
-            start = time.perf_counter()
-            u_next, model, report = learning_update(trials, reference, c, None, mode, seed=0,
-                                                    warm_starts=cold_model.log_hyperparameters)
-            timings[mode] = (time.perf_counter() - start, report.seconds)
-            if mode == "paper":
-                paper_model, paper_step = model, u_next
-        # predictive mode: its own model (linear mean) warm-started by its own cold fit, the
-        # step from the last trial as anchor with the first radius
-        state = initial_state(len(trials) - 1, *trials[-1])
-        _, cold_predictive, _, _ = predictive_update(trials, state, reference, c, None, seed=0)
-        start = time.perf_counter()
-        _, _, report, _ = predictive_update(trials, state, reference, c, None, seed=0,
-                                            warm_starts=cold_predictive.log_hyperparameters)
-        timings["predictive"] = (time.perf_counter() - start, report.seconds)
-        regressors, targets = GPDynamicsModel.training_data(trials, True)
-        subset = evenly_spaced_indices(regressors.shape[0], MAX_HYPER_POINTS)
-        sk_subset, _ = sklearn_fit_seconds(regressors, targets, subset)
-        # one evidence+gradient evaluation on all 3N points; above N=1000 sklearn's n x n x 8
-        # gradient tensor needs > 2 GB, so that cost is scaled from N=1000 by n^3 (Cholesky)
-        if n <= 1000:
-            per_eval = sklearn_eval_seconds(regressors, targets)
-        else:
-            previous = [r for r in rows if r["per_eval"] is not None]
-            per_eval = previous[-1]["per_eval"] * (n / previous[-1]["n"]) ** 3 if previous else float("nan")
-        if n <= args.full_sklearn_max:
-            sk_full, counts = sklearn_fit_seconds(regressors, targets)
-            evals_per_fit = sum(counts)
-            sk_full_text = f"{sk_full:8.1f}"
-        else:
-            sk_full_text = f"~{per_eval * (evals_per_fit or float('nan')):7.0f}"
-        rows.append(dict(n=n, timings=timings, cold=cold_seconds, sk_subset=sk_subset, sk_full=sk_full_text,
-                         per_eval=per_eval if n <= 1000 else None))
-        if n <= args.exact_max:
-            twin = exact_twin(paper_model, trials)
-            u, x = trials[-1]
-            y_fast, p_fast = rollout_with_jacobian(paper_model, x[0], u, c)
-            y_exact, p_exact = rollout_with_jacobian(twin, x[0], u, c)
-            w_bar, s_bar = autonomous_weights(p_exact, 2, 2)
-            exact_step = norm_optimal_step(p_exact, reference - x[1:] @ c.T, u, w_bar, s_bar)
-            measured = x[1:] @ c.T
-            accuracy.append((n, relative(y_fast - measured, y_exact - measured), relative(y_fast, y_exact),
-                             relative(p_fast, p_exact), relative(paper_step - u, exact_step - u)))
+        result = run_child("--child", str(n), "--warm", str(args.warm))
+        cold, warm_updates, traced = result["updates"][0], result["updates"][1:-1], result["updates"][-1]
+        order = np.argsort([u["seconds"] for u in warm_updates])
+        median = warm_updates[order[len(order) // 2]]
+        duration = n * SAMPLE_TIME
+        rows.append(dict(n=n, cold=cold["seconds"], warm=float(np.median([u["seconds"] for u in warm_updates])),
+                         warm_max=max(u["seconds"] for u in warm_updates), split=median["split"],
+                         duration=duration, traced=traced["traced_peak"], rss=result["rss_growth"],
+                         probes=result["probes"]))
 
-    print(f"One learner update, M=4, R=O=2, H={HISTORY_LENGTH}, {MAX_HYPER_POINTS} hyperparameter points, "
-          f"{MAX_CENTRES} DTC centres, one BLAS thread ({os.environ.get('OPENBLAS_NUM_THREADS')})")
-    header = (f"{'N':>5} {'mode':>12} {'total s':>8} {'fit':>6} {'rollout+P':>9} {'weights':>7} {'step':>6}"
-              f" | {'sklearn fit, same subset':>24} {'sklearn fit, all 3N':>20}")
+    print(f"AI-MOLE learner update on the simulated SCARA at 1 kHz ({MOTION}, torque limits, default mode), "
+          f"one BLAS thread (OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}); "
+          f"{MAX_HYPER_POINTS} hyperparameter points, {MAX_CENTRES} DTC centres, dense P up to N={DENSE_MAX_SAMPLES}")
+    header = (f"{'N':>5} {'trial s':>7} | {'first s':>7} {'x trial':>7} | {'warm s':>6} {'max s':>6} {'x trial':>7}"
+              f" | {'fit':>5} {'roll+P':>6} {'weights':>7} {'step':>5} | {'update peak MB':>14} {'RSS growth MB':>13}"
+              f" {'dense P MB':>10}")
     print(header)
     print("-" * len(header))
     for row in rows:
-        for mode, (total, split) in row["timings"].items():
-            print(f"{row['n']:5d} {mode:>12} {total:8.2f} {split['fit']:6.2f} {split['rollout']:9.2f}"
-                  f" {split['weights']:7.2f} {split['step']:6.2f} | {row['sk_subset']:24.2f} {row['sk_full']:>20}")
-    print("first learning update (cold hyperparameter search, 3 starts per GP), paper mode: "
-          + ", ".join(f"N={row['n']}: {row['cold']:.2f} s" for row in rows))
-    if len(rows) >= 2:
-        for mode in ("predictive", "trust_region", "paper"):
-            first, last = rows[0], rows[-1]
-            exponent = np.log(last["timings"][mode][0] / first["timings"][mode][0]) / np.log(last["n"] / first["n"])
-            print(f"growth exponent {mode}: t ~ N^{exponent:.2f} between N={first['n']} and N={last['n']}")
-    print(f"(~ = estimated: {evals_per_fit} sklearn evidence evaluations (4 GPs, N={args.sizes[0]}) x time of one "
-          "evaluation at this N, measured up to N=1000 and scaled by N^3 beyond)")
+        split = row["split"]
+        dense_mb = (2 * row["n"]) ** 2 * 8 / 1e6
+        print(f"{row['n']:5d} {row['duration']:7.1f} | {row['cold']:7.2f} {row['cold'] / row['duration']:7.2f} |"
+              f" {row['warm']:6.2f} {row['warm_max']:6.2f} {row['warm'] / row['duration']:7.2f} |"
+              f" {split['fit']:5.2f} {split['rollout']:6.2f} {split['weights']:7.2f} {split['step']:5.2f} |"
+              f" {row['traced'] / 1e6:14.1f} {row['rss'] / 1e6:13.1f} {dense_mb:10.1f}")
+    print(f"warm s: median of {args.warm} updates after the first; split: of the median update; "
+          "update peak: tracemalloc peak of one more warm update; RSS growth: ru_maxrss over the whole run "
+          f"(probes: {', '.join(str(r['probes']) for r in rows)} per N)")
+    by_n = {row["n"]: row for row in rows}
+    large = max(by_n)
+    if 1000 in by_n and large > 1000:
+        lo, hi = by_n[1000], by_n[large]
+        print(f"growth exponent N=1000..{large}: warm update time ~ N^{slope(1000, lo['warm'], large, hi['warm']):.2f},"
+              f" first update ~ N^{slope(1000, lo['cold'], large, hi['cold']):.2f},"
+              f" update peak memory ~ N^{slope(1000, lo['traced'], large, hi['traced']):.2f}")
+
+    if args.no_curves:
+        return
     print()
-    print("Accuracy cost of the fast GP (subset hyperparameters shared; DTC vs exact GP on all 3N points)")
-    print(f"{'N':>5} {'model error vs exact':>21} {'y_hat':>10} {'P':>10} {'paper step':>11}  (relative norms)")
-    for n, model_err, y_err, p_err, step_err in accuracy:
-        print(f"{n:5d} {model_err:21.2e} {y_err:10.2e} {p_err:10.2e} {step_err:11.2e}")
+    print(f"Learning curves, one seed, {MOTION}, 3 s trial, default mode, 15 trials (probes included)")
+    curves = [run_child("--curve", str(ts)) for ts in (0.01, SAMPLE_TIME)]
+    for curve in curves:
+        rate = f"{1.0 / curve['sample_time']:.0f} Hz"
+        print(f"{rate:>8} (N={curve['n']:4d}): eps " + " ".join(f"{e:.3f}" for e in curve["eps"])
+              + f" | update s median {np.median(curve['update_seconds']):.2f}, max {max(curve['update_seconds']):.2f}")
+    eps_100, eps_1k = curves[0]["eps"][-1], curves[1]["eps"][-1]
+    print(f"eps at trial 15: 100 Hz {eps_100:.4f}, 1 kHz {eps_1k:.4f}, ratio 1 kHz / 100 Hz {eps_1k / eps_100:.2f}")
 
 
 if __name__ == "__main__":
