@@ -103,8 +103,12 @@ def test_fused_anchored_rollout_reproduces_the_trial_and_matches_the_batched_one
     model, _, trials = long_trial_model
     u, x = trials[-1]
     monkeypatch.setattr(rollout_module, "FUSED_MIN_SAMPLES", 0)
-    states, _, _ = anchored_rollout(model, x, u, np.zeros((1,) + u.shape))
+    states, a0, b0 = anchored_rollout(model, x, u, np.zeros((1,) + u.shape))
     assert np.array_equal(states[0], x)  # exactly: the base comes from the same arithmetic
+    # the shortcut for delta = 0 is what the loop gives for a step that rounds away
+    tiny = np.full((1,) + u.shape, 1e-300)
+    states_tiny, a_tiny, b_tiny = anchored_rollout(model, x, u, tiny)
+    assert np.array_equal(states_tiny, states) and np.array_equal(a_tiny, a0) and np.array_equal(b_tiny, b0)
     delta = 0.05 * np.sin(np.arange(u.shape[0])[:, None] * np.array([0.05, 0.02, 0.04]))[None]
     fused = anchored_rollout(model, x, u, delta)
     monkeypatch.setattr(rollout_module, "FUSED_MIN_SAMPLES", 10**9)

@@ -194,7 +194,10 @@ def anchored_rollout(
     if count == 1 and step_one is not None and num_samples >= FUSED_MIN_SAMPLES:
         # one trajectory (the predictive mode's iterations): the fused single-point step, and
         # its base from the same arithmetic (remembered over the update's roll-outs)
-        base = model.measured_step(x_measured, u)[0]
+        base, a_measured, b_measured = model.measured_step(x_measured, u)
+        if not np.any(deltas[0]):  # what the loop below would give, bit for bit
+            states[0, 1:] = x_measured[1:]
+            return states, a_measured[None].copy(), b_measured[None].copy()
         jacobians = np.empty((num_samples, m, m + num_inputs))
         inputs = u + deltas[0]
         trajectory = states[0]
