@@ -89,25 +89,25 @@ def measure(num_samples: int, warm: int, seed: int = 0) -> dict:
         traced = len(updates) == 1 + warm
         if traced:
             tracemalloc.start()
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         learner.observe(u, x)
-        seconds = time.perf_counter() - start
+        seconds, cpu = time.perf_counter() - start, time.process_time() - cpu_start
         if traced:
             _, peak = tracemalloc.get_traced_memory()
             tracemalloc.stop()
         if learner.phase != "learning":
             probes += 1
             continue
-        record = {"seconds": seconds, "split": dict(learner.last_report.seconds),
+        record = {"seconds": seconds, "cpu": cpu, "split": dict(learner.last_report.seconds),
                   "eps": learner.normalized_errors[-1]}
         if traced:
             record["traced_peak"] = peak
         updates.append(record)
     return {"n": num_samples, "probes": probes, "updates": updates,
-            "rss_growth": maxrss_bytes() - rss_start}
+            "rss_growth": maxrss_bytes() - rss_start, "load": os.getloadavg()[0]}
 
 
-def learning_curve(sample_time: float, trials: int = 15, duration: float = 3.0, seed: int = 0) -> dict:
+def learning_curve(sample_time: float, seed: int = 0, trials: int = 15, duration: float = 3.0) -> dict:
     params = ScaraParams()
     arm = ScaraArm(params, sample_time=sample_time, seed=seed)
     limits = np.array(params.torque_limits)
@@ -121,13 +121,13 @@ def learning_curve(sample_time: float, trials: int = 15, duration: float = 3.0, 
         learner.observe(u, x)
         if learner.phase == "learning":
             seconds.append(time.perf_counter() - start)
-    return {"sample_time": sample_time, "n": reference.shape[0], "eps": learner.normalized_errors,
-            "update_seconds": seconds}
+    return {"sample_time": sample_time, "seed": seed, "n": reference.shape[0],
+            "eps": learner.normalized_errors, "update_seconds": seconds}
 
 
 def child(args: argparse.Namespace) -> None:
     if args.curve is not None:
-        print(json.dumps(learning_curve(args.curve)))
+        print(json.dumps(learning_curve(args.curve, args.seed)))
     else:
         print(json.dumps(measure(args.child, args.warm)))
 
@@ -147,6 +147,8 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[300, 1000, 3000, 5000])
     parser.add_argument("--warm", type=int, default=4, help="timed warm updates per N (median)")
     parser.add_argument("--no-curves", action="store_true", help="skip the 100 Hz / 1 kHz learning curves")
+    parser.add_argument("--curve-seeds", type=int, default=1, help="seeds 0.. of the learning curves")
+    parser.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--curve", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -165,6 +167,8 @@ def main() -> None:
         median = warm_updates[order[len(order) // 2]]
         duration = n * SAMPLE_TIME
         rows.append(dict(n=n, cold=cold["seconds"], warm=float(np.median([u["seconds"] for u in warm_updates])),
+                         cold_cpu=cold["cpu"], warm_cpu=float(np.median([u["cpu"] for u in warm_updates])),
+                         load=result["load"],
                          warm_max=max(u["seconds"] for u in warm_updates), split=median["split"],
                          duration=duration, traced=traced["traced_peak"], rss=result["rss_growth"],
                          probes=result["probes"]))
@@ -172,7 +176,8 @@ def main() -> None:
     print(f"AI-MOLE learner update on the simulated SCARA at 1 kHz ({MOTION}, torque limits, default mode), "
           f"one BLAS thread (OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}); "
           f"{MAX_HYPER_POINTS} hyperparameter points, {MAX_CENTRES} DTC centres, dense P up to N={DENSE_MAX_SAMPLES}")
-    header = (f"{'N':>5} {'trial s':>7} | {'first s':>7} {'x trial':>7} | {'warm s':>6} {'max s':>6} {'x trial':>7}"
+    header = (f"{'N':>5} {'trial s':>7} | {'first s':>7} {'cpu s':>6} {'x trial':>7} | {'warm s':>6} {'max s':>6}"
+              f" {'cpu s':>6} {'x trial':>7}"
               f" | {'fit':>5} {'roll+P':>6} {'weights':>7} {'step':>5} | {'update peak MB':>14} {'RSS growth MB':>13}"
               f" {'dense P MB':>10}")
     print(header)
@@ -180,32 +185,38 @@ def main() -> None:
     for row in rows:
         split = row["split"]
         dense_mb = (2 * row["n"]) ** 2 * 8 / 1e6
-        print(f"{row['n']:5d} {row['duration']:7.1f} | {row['cold']:7.2f} {row['cold'] / row['duration']:7.2f} |"
-              f" {row['warm']:6.2f} {row['warm_max']:6.2f} {row['warm'] / row['duration']:7.2f} |"
+        print(f"{row['n']:5d} {row['duration']:7.1f} | {row['cold']:7.2f} {row['cold_cpu']:6.2f}"
+              f" {row['cold'] / row['duration']:7.2f} | {row['warm']:6.2f} {row['warm_max']:6.2f} {row['warm_cpu']:6.2f}"
+              f" {row['warm'] / row['duration']:7.2f} |"
               f" {split['fit']:5.2f} {split['rollout']:6.2f} {split['weights']:7.2f} {split['step']:5.2f} |"
               f" {row['traced'] / 1e6:14.1f} {row['rss'] / 1e6:13.1f} {dense_mb:10.1f}")
-    print(f"warm s: median of {args.warm} updates after the first; split: of the median update; "
-          "update peak: tracemalloc peak of one more warm update; RSS growth: ru_maxrss over the whole run "
-          f"(probes: {', '.join(str(r['probes']) for r in rows)} per N)")
+    print(f"s: wall time of AIMOLE.observe, cpu s: its process CPU time; x trial: wall / trial duration; "
+          f"warm: median of {args.warm} updates after the first; split: of the median update (wall); "
+          "update peak: tracemalloc peak of one more warm update; RSS growth: ru_maxrss over the whole run; "
+          f"probes per N: {', '.join(str(r['probes']) for r in rows)}; "
+          "1-min load average per N: " + ", ".join(f"{r['load']:.1f}" for r in rows))
     by_n = {row["n"]: row for row in rows}
     large = max(by_n)
     if 1000 in by_n and large > 1000:
         lo, hi = by_n[1000], by_n[large]
         print(f"growth exponent N=1000..{large}: warm update time ~ N^{slope(1000, lo['warm'], large, hi['warm']):.2f},"
               f" first update ~ N^{slope(1000, lo['cold'], large, hi['cold']):.2f},"
+              f" (cpu ~ N^{slope(1000, lo['warm_cpu'], large, hi['warm_cpu']):.2f}),"
               f" update peak memory ~ N^{slope(1000, lo['traced'], large, hi['traced']):.2f}")
 
     if args.no_curves:
         return
     print()
-    print(f"Learning curves, one seed, {MOTION}, 3 s trial, default mode, 15 trials (probes included)")
-    curves = [run_child("--curve", str(ts)) for ts in (0.01, SAMPLE_TIME)]
-    for curve in curves:
-        rate = f"{1.0 / curve['sample_time']:.0f} Hz"
-        print(f"{rate:>8} (N={curve['n']:4d}): eps " + " ".join(f"{e:.3f}" for e in curve["eps"])
-              + f" | update s median {np.median(curve['update_seconds']):.2f}, max {max(curve['update_seconds']):.2f}")
-    eps_100, eps_1k = curves[0]["eps"][-1], curves[1]["eps"][-1]
-    print(f"eps at trial 15: 100 Hz {eps_100:.4f}, 1 kHz {eps_1k:.4f}, ratio 1 kHz / 100 Hz {eps_1k / eps_100:.2f}")
+    print(f"Learning curves, {MOTION}, 3 s trial, default mode, 15 trials (probes included)")
+    for seed in range(args.curve_seeds):
+        curves = [run_child("--curve", str(ts), "--seed", str(seed)) for ts in (0.01, SAMPLE_TIME)]
+        for curve in curves:
+            rate = f"{1.0 / curve['sample_time']:.0f} Hz"
+            print(f"seed {seed} {rate:>7} (N={curve['n']:4d}): eps " + " ".join(f"{e:.3f}" for e in curve["eps"])
+                  + f" | update s median {np.median(curve['update_seconds']):.2f}, max {max(curve['update_seconds']):.2f}")
+        eps_100, eps_1k = curves[0]["eps"][-1], curves[1]["eps"][-1]
+        print(f"seed {seed} eps at trial 15: 100 Hz {eps_100:.4f}, 1 kHz {eps_1k:.4f}, "
+              f"ratio 1 kHz / 100 Hz {eps_1k / eps_100:.2f}")
 
 
 if __name__ == "__main__":

@@ -36,9 +36,10 @@ from scipy.sparse.linalg import ArpackError, LinearOperator, svds
 
 #: Samples per chunk of the state-space representation (module notes).
 CHUNK = 64
-#: Up to this many samples :func:`lifted_operator` stores the dense ``P`` (faster there;
-#: measured in docs/BENCHMARKS.md, section "Update time").
-DENSE_MAX_SAMPLES = 250
+#: Up to this many samples :func:`lifted_operator` stores the dense ``P`` (2.9 MB at N = 300,
+#: its products as fast as the recursions there), so 3 s trials at 100 Hz keep the arithmetic,
+#: and the learning results, that docs/BENCHMARKS.md's learning tables were measured with.
+DENSE_MAX_SAMPLES = 300
 #: Relative tolerance of the Lanczos block norms (as :func:`.norm_optimal.spectral_norm`).
 NORM_TOL = 1e-10
 
