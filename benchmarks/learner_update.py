@@ -125,7 +125,46 @@ def learning_curve(sample_time: float, seed: int = 0, trials: int = 15, duration
             "eps": learner.normalized_errors, "update_seconds": seconds}
 
 
+def dense_comparison(num_samples: int, seed: int = 0) -> dict:
+    """One warm update on the same learner state by both paths: the dense ``P`` with the batched
+    model step (what long trials used before the operator), and the default (matrix-free)."""
+    import copy
+    import importlib
+
+    lifted = importlib.import_module("aimole_core.lifted_operator")
+    rollout = importlib.import_module("aimole_core.rollout")
+    defaults = lifted.DENSE_MAX_SAMPLES, rollout.FUSED_MIN_SAMPLES
+    params = ScaraParams()
+    arm = ScaraArm(params, sample_time=SAMPLE_TIME, seed=seed)
+    limits = np.array(params.torque_limits)
+    learner = AIMOLE(stretched_reference(num_samples), arm.output_matrix, SAMPLE_TIME,
+                     input_limits=(-limits, limits), seed=seed)
+    while learner.phase != "learning":  # the probes and the first (cold) update
+        u = learner.next_input()
+        learner.observe(u, arm.run_trial(u))
+    u = learner.next_input()
+    x = arm.run_trial(u)
+    result = {"n": num_samples}
+    for name, thresholds in (("dense", (10**9, 10**9)), ("operator", defaults)):
+        lifted.DENSE_MAX_SAMPLES, rollout.FUSED_MIN_SAMPLES = thresholds
+        twin = copy.deepcopy(learner)
+        start, cpu_start = time.perf_counter(), time.process_time()
+        twin.observe(u, x)
+        result[name] = {"seconds": time.perf_counter() - start, "cpu": time.process_time() - cpu_start,
+                        "split": dict(twin.last_report.seconds)}
+        result[name + "_input"] = twin.next_input()
+    lifted.DENSE_MAX_SAMPLES, rollout.FUSED_MIN_SAMPLES = defaults
+    dense_u, new_u = result.pop("dense_input"), result.pop("operator_input")
+    result["relative_difference"] = float(np.linalg.norm(new_u - dense_u) / np.linalg.norm(dense_u))
+    result["step_relative_difference"] = float(np.linalg.norm(new_u - dense_u)
+                                               / np.linalg.norm(dense_u - learner._trust.anchor_input))
+    return result
+
+
 def child(args: argparse.Namespace) -> None:
+    if args.compare is not None:
+        print(json.dumps(dense_comparison(args.compare)))
+        return
     if args.curve is not None:
         print(json.dumps(learning_curve(args.curve, args.seed)))
     else:
@@ -144,20 +183,20 @@ def slope(x0: float, y0: float, x1: float, y1: float) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--sizes", type=int, nargs="+", default=[300, 1000, 3000, 5000])
+    parser.add_argument("--sizes", type=int, nargs="*", default=[300, 1000, 3000, 5000])
     parser.add_argument("--warm", type=int, default=4, help="timed warm updates per N (median)")
     parser.add_argument("--no-curves", action="store_true", help="skip the 100 Hz / 1 kHz learning curves")
     parser.add_argument("--curve-seeds", type=int, default=1, help="seeds 0.. of the learning curves")
     parser.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
+    parser.add_argument("--dense-compare", type=int, nargs="*", default=[],
+                        help="N for which one warm update is also timed with the dense path (same state)")
+    parser.add_argument("--compare", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--child", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--curve", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if args.child is not None or args.curve is not None:
+    if args.child is not None or args.curve is not None or args.compare is not None:
         child(args)
         return
-
-    from aimole_core.learner import MAX_CENTRES, MAX_HYPER_POINTS
-    from aimole_core.lifted_operator import DENSE_MAX_SAMPLES
 
     rows = []
     for n in args.sizes:
@@ -172,6 +211,15 @@ def main() -> None:
                          warm_max=max(u["seconds"] for u in warm_updates), split=median["split"],
                          duration=duration, traced=traced["traced_peak"], rss=result["rss_growth"],
                          probes=result["probes"]))
+
+    if rows:
+        print_table(rows, args.warm)
+    compare_and_curves(args)
+
+
+def print_table(rows: list, warm: int) -> None:
+    from aimole_core.learner import MAX_CENTRES, MAX_HYPER_POINTS
+    from aimole_core.lifted_operator import DENSE_MAX_SAMPLES
 
     print(f"AI-MOLE learner update on the simulated SCARA at 1 kHz ({MOTION}, torque limits, default mode), "
           f"one BLAS thread (OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}); "
@@ -191,7 +239,7 @@ def main() -> None:
               f" {split['fit']:5.2f} {split['rollout']:6.2f} {split['weights']:7.2f} {split['step']:5.2f} |"
               f" {row['traced'] / 1e6:14.1f} {row['rss'] / 1e6:13.1f} {dense_mb:10.1f}")
     print(f"s: wall time of AIMOLE.observe, cpu s: its process CPU time; x trial: wall / trial duration; "
-          f"warm: median of {args.warm} updates after the first; split: of the median update (wall); "
+          f"warm: median of {warm} updates after the first; split: of the median update (wall); "
           "update peak: tracemalloc peak of one more warm update; RSS growth: ru_maxrss over the whole run; "
           f"probes per N: {', '.join(str(r['probes']) for r in rows)}; "
           "1-min load average per N: " + ", ".join(f"{r['load']:.1f}" for r in rows))
@@ -203,6 +251,21 @@ def main() -> None:
               f" first update ~ N^{slope(1000, lo['cold'], large, hi['cold']):.2f},"
               f" (cpu ~ N^{slope(1000, lo['warm_cpu'], large, hi['warm_cpu']):.2f}),"
               f" update peak memory ~ N^{slope(1000, lo['traced'], large, hi['traced']):.2f}")
+
+
+
+def compare_and_curves(args: argparse.Namespace) -> None:
+    if args.dense_compare:
+        print()
+        print("One warm update on the same learner state: dense P + batched model step vs the default path")
+        print(f"{'N':>5} | {'dense s':>7} {'cpu s':>6} | {'default s':>9} {'cpu s':>6} |"
+              f" {'cpu speed-up':>12} | {'next input rel. diff':>20} {'step rel. diff':>14}")
+        for n in args.dense_compare:
+            r = run_child("--compare", str(n))
+            d, o = r["dense"], r["operator"]
+            print(f"{n:5d} | {d['seconds']:7.2f} {d['cpu']:6.2f} | {o['seconds']:9.2f}"
+                  f" {o['cpu']:6.2f} | {d['cpu'] / o['cpu']:12.1f} |"
+                  f" {r['relative_difference']:20.1e} {r['step_relative_difference']:14.1e}")
 
     if args.no_curves:
         return
