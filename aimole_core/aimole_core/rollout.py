@@ -28,7 +28,7 @@ from .lifted_operator import LiftedJacobian, lifted_operator
 #: Steps per roll-out at which the GP variance is evaluated (interpolated in between).
 VARIANCE_POINTS = 128
 #: From this many samples on, single-trajectory roll-outs use the model's fused one-point step
-#: (``step_one``), about 3x faster per step. It rounds differently from the batched ``step``
+#: (``step_one``), about 4x faster per step. It rounds differently from the batched ``step``
 #: (relative 1e-11 on the simulated SCARA, where the DTC weights' sum cancels by 1e9), and the
 #: predictive mode's path over trials is that sensitive (docs/BENCHMARKS.md, "Update time"),
 #: so trials up to 3 s at 100 Hz keep the batched arithmetic and their measured results.
