@@ -115,3 +115,33 @@ def test_fused_anchored_rollout_reproduces_the_trial_and_matches_the_batched_one
     batched = anchored_rollout(model, x, u, delta)
     for got, expected in zip(fused, batched):
         np.testing.assert_allclose(got, expected, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("mode", ["trust_region", "paper"])
+def test_an_overflowing_matrix_free_jacobian_never_lets_a_non_finite_step_out(mode, monkeypatch):
+    import aimole_core.learner as learner_module
+    from aimole_core.learner import learning_update
+    from aimole_core.lifted_operator import LiftedJacobian
+    from core_plants import LinearPlant
+
+    plant = LinearPlant()
+    t = np.arange(1, 41)[:, None] / 40
+    reference = plant.c @ plant.x0 + np.sin(np.pi * t) ** 2 * np.array([0.3, -0.2])
+    u = 0.1 * np.sin(np.arange(40)[:, None] * np.array([0.2, 0.3]))
+    trials = [(u, plant.run_trial(u)), (2 * u, plant.run_trial(2 * u))]
+
+    def exploding(model, x, u_applied, c):
+        # an unstable contact-stiff model over a long trial: finite A_n whose products overflow
+        num_samples = u_applied.shape[0]
+        a = np.broadcast_to(1e30 * np.eye(4), (num_samples, 4, 4)).copy()
+        a[5, 0, 1] = np.nan
+        return LiftedJacobian.from_state_space(a, np.ones((num_samples, 4, 2)), c)
+
+    monkeypatch.setattr(learner_module, "measured_linear_operator", exploding)
+    monkeypatch.setattr(learner_module, "rollout_with_operator",
+                        lambda model, x0, inputs, c: (np.zeros((inputs.shape[0], 2)), exploding(model, None, inputs, c)))
+    for limits in (None, (np.full(2, -0.15), np.full(2, 0.15))):
+        with np.errstate(all="ignore"):
+            u_next, _, report = learning_update(trials, reference, plant.c, limits, mode, 0)
+        assert np.all(np.isfinite(u_next))
+        assert np.isfinite(report.damping)

@@ -108,11 +108,15 @@ def autonomous_weights(
     -------
     w_bar : ndarray, shape (O,)
     s_bar : ndarray, shape (R,)
+        Both all ``nan`` if ``p`` is an operator whose products are not finite.
     """
     if isinstance(p, LiftedJacobian):
         if (p.num_outputs, p.num_inputs) != (num_outputs, num_inputs):
             raise ValueError(f"P has {p.num_outputs} x {p.num_inputs} blocks, not {num_outputs} x {num_inputs}")
         row_norms, col_norms = p.block_norms()
+        if not (np.all(np.isfinite(row_norms)) and np.all(np.isfinite(col_norms))):
+            # products that overflow (a diverged model): no scale to take, the caller decides
+            return np.full(num_outputs, np.nan), np.full(num_inputs, np.nan)
     else:
         if p.ndim != 2 or p.shape[0] % num_outputs or p.shape[1] % num_inputs:
             raise ValueError(f"P of shape {p.shape} does not split into {num_outputs} x {num_inputs} blocks")
@@ -150,6 +154,7 @@ def damped_least_squares(
     Returns
     -------
     ndarray, shape (len(dampings), size)
+        All ``nan`` if a product is not finite.
     """
     dampings = np.asarray(dampings, dtype=np.float64)
     if np.any(dampings <= 0.0):
@@ -158,9 +163,15 @@ def damped_least_squares(
     beta = np.linalg.norm(b)
     if beta == 0.0:
         return solutions
+    # products that overflow (a diverged model) give no solution: nan, judged by the callers
+    failed = np.full((dampings.size, size), np.nan)
+    if not np.isfinite(beta):
+        return failed
     u_basis = [b / beta]
     v = rmatvec(u_basis[0])
     alpha = np.linalg.norm(v)
+    if not np.isfinite(alpha):
+        return failed
     if alpha == 0.0:
         return solutions
     v_basis = [v / alpha]
@@ -172,6 +183,8 @@ def damped_least_squares(
         for _ in range(2):  # twice is enough (Kahan-Parlett)
             w -= basis.T @ (basis @ w)
         beta_next = np.linalg.norm(w)
+        if not np.isfinite(beta_next):
+            return failed
         if beta_next > 0.0:
             u_basis.append(w / beta_next)
             z = rmatvec(u_basis[-1]) - beta_next * v_basis[-1]
@@ -179,6 +192,8 @@ def damped_least_squares(
             for _ in range(2):
                 z -= basis.T @ (basis @ z)
             alpha_next = np.linalg.norm(z)
+            if not np.isfinite(alpha_next):
+                return failed
         else:
             alpha_next = 0.0
         betas.append(beta_next)
