@@ -291,7 +291,7 @@ def scaled_operator(p: Lifted, w_bar: np.ndarray, s_bar: np.ndarray) -> Tuple:
     row_scale = np.tile(np.sqrt(w_bar), num_samples)
     col_scale = np.tile(1.0 / np.sqrt(s_bar), num_samples)
     if isinstance(p, LiftedJacobian):
-        operator = causal_operator(p.dense, w_bar.size, s_bar.size) if p.is_dense else p.linear_operator()
+        operator = p.linear_operator()  # dense: the same causal products as below
     else:
         operator = causal_operator(p, w_bar.size, s_bar.size)
     return (lambda z: row_scale * operator.matvec(col_scale * z),
