@@ -382,3 +382,13 @@ def test_writer_refuses_misuse(tmp_path):
     with pytest.raises(ValueError, match="closed"):
         bag.write(topics.PROGRESS, LearningProgress(), 2)
     assert sorted(p.name for p in (tmp_path / "bag").iterdir()) == ["metadata.yaml"]
+
+
+def test_a_bag_without_messages_opens_and_reads_empty(tmp_path):
+    # a node that fails before the first message leaves such a bag; the report and replay
+    # must still open it (rosbags refuses a bag without type definitions unless given a store)
+    with BagWriter(tmp_path / "empty", topics.EXPERIMENT_TOPICS):
+        pass
+    bag = Bag(tmp_path / "empty")
+    assert bag.message_count == 0
+    assert list(bag.raw_messages()) == []

@@ -68,7 +68,33 @@ def _public_objects():
                 yield f"{package}.{name}", obj, obj
                 for attr, member in vars(obj).items():
                     if inspect.isfunction(member) and not attr.startswith("_"):
-                        yield f"{package}.{name}.{attr}", member, member
+                        yield f"{package}.{name}.{attr}", _documented(obj, attr, member), member
+
+
+class _Doc:
+    """Stands in for an object whose documentation is another's (an override without a
+    docstring of its own is documented by the method it overrides, as in numpydoc)."""
+
+    def __init__(self, doc):
+        self.__doc__ = doc
+
+
+def _documented(cls, attr, member):
+    if member.__doc__:
+        return member
+    for base in cls.__mro__[1:]:
+        inherited = vars(base).get(attr)
+        if inherited is not None and inherited.__doc__:
+            return _Doc(inherited.__doc__)
+    return member
+
+
+def _dataclass_attributes(cls) -> set[str] | None:
+    """Attributes documented by a dataclass and the dataclasses it extends."""
+    found = [documented_names(base.__doc__ or "", "Attributes") for base in cls.__mro__
+             if dataclasses.is_dataclass(base)]
+    found = [names for names in found if names is not None]
+    return set().union(*found) if found else None
 
 
 CASES = list(_public_objects())
@@ -83,7 +109,7 @@ def test_parameters_section_matches_the_signature(name, obj, target):
     expected = signature_names(target)
     documented = documented_names(obj.__doc__ or "")
     if documented is None and inspect.isclass(obj) and dataclasses.is_dataclass(obj):
-        documented = documented_names(obj.__doc__ or "", "Attributes")
+        documented = _dataclass_attributes(obj)
     if documented is None:
         one_line_method = "." in name[name.index(".") + 1:] and len(
             inspect.cleandoc(obj.__doc__ or "").splitlines()) == 1

@@ -80,6 +80,14 @@ def resolve_rule(mode: Union[None, str, StepRule]) -> StepRule:
     """The step rule ``mode`` names: ``None`` the default, a name from :data:`MODES`, or a
     :class:`.StepRule` instance (a copy of it is returned, so the caller's stays untouched).
 
+    Parameters
+    ----------
+    mode : None, str or StepRule
+
+    Returns
+    -------
+    StepRule
+
     Raises
     ------
     ValueError

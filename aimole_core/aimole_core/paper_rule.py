@@ -20,7 +20,8 @@ import numpy as np
 from .dynamics_model import GPDynamicsModel
 from .norm_optimal import (autonomous_weights_or_ones, bounded_norm_optimal_delta,
                            norm_optimal_deltas, within_limits)
-from .rollout import rollout_with_jacobian
+from .lifted_operator import finite_part
+from .rollout import rollout_with_operator
 from .step_rule import LearningProblem, Proposal, StepRule, Trial, UpdateReport
 
 
@@ -31,22 +32,56 @@ class PaperRule(StepRule):
 
     def linearise(self, problem: LearningProblem, model: GPDynamicsModel,
                   trial: Trial) -> Tuple[np.ndarray, np.ndarray]:
-        """``(y_hat, P)``: the open-loop GP roll-out from ``x(0)`` under ``u`` and its Jacobian."""
-        return rollout_with_jacobian(model, trial.x[0], trial.u, problem.output_matrix)
+        """``(y_hat, P)``: the open-loop GP roll-out from ``x(0)`` under ``u`` and its Jacobian.
+
+        Parameters
+        ----------
+        problem : LearningProblem
+        model : GPDynamicsModel
+        trial : Trial
+        """
+        return rollout_with_operator(model, trial.x[0], trial.u, problem.output_matrix)
 
     def choose_step(self, problem: LearningProblem, model: GPDynamicsModel, trial: Trial,
                     p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray
                     ) -> Tuple[float, float, np.ndarray, Dict[str, float]]:
-        """``(damping, scale, delta, extra)``: the free step ``scale * delta(damping)``.
+        """The free step ``scale * delta(damping)`` from ``trial``.
 
-        ``extra`` holds rule-specific report fields.
+        Parameters
+        ----------
+        problem : LearningProblem
+        model : GPDynamicsModel
+        trial : Trial
+            The trial the step starts from.
+        p : ndarray or LiftedJacobian
+            ``P`` from :meth:`linearise`.
+        w_bar, s_bar : ndarray
+            Autonomous weights.
+
+        Returns
+        -------
+        damping, scale : float
+        delta : ndarray, shape (N, R)
+        extra : dict
+            Rule-specific report fields.
         """
         delta = norm_optimal_deltas(p, problem.error_of(trial.x), w_bar, s_bar, [1.0])[0]
         return 1.0, 1.0, delta, {}
 
     def make_report(self, damping: float, constrained: bool, seconds: Dict[str, float],
                     y_hat: np.ndarray, extra: Dict[str, float]) -> UpdateReport:
-        """The rule's report of one update."""
+        """The rule's report of one update.
+
+        Parameters
+        ----------
+        damping : float
+        constrained : bool
+        seconds : dict
+        y_hat : ndarray, shape (N, O)
+            The model's output for the trial.
+        extra : dict
+            From :meth:`choose_step`.
+        """
         return UpdateReport(damping, constrained, seconds, y_hat)
 
     def propose(self, problem: LearningProblem, model: GPDynamicsModel,
@@ -59,10 +94,9 @@ class PaperRule(StepRule):
         seconds["rollout"] = time.perf_counter() - start
 
         start = time.perf_counter()
-        if not np.all(np.isfinite(p)):
-            # a degenerate (e.g. unstable, contact-stiff) model: keep what is finite, so the
-            # step stays finite and the rule judges it by the roll-out
-            p = np.where(np.isfinite(p), p, 0.0)
+        # a degenerate (e.g. unstable, contact-stiff) model: keep what is finite, so the step
+        # stays finite and the rule judges it by the roll-out
+        p = finite_part(p)
         w_bar, s_bar = autonomous_weights_or_ones(p, num_outputs, num_inputs)
         seconds["weights"] = time.perf_counter() - start
 

@@ -38,7 +38,8 @@ import numpy as np
 
 from .dynamics_model import GPDynamicsModel
 from .norm_optimal import autonomous_weights_or_ones, norm_optimal_deltas
-from .rollout import SteppableModel, anchored_rollout, lifted_jacobian, measured_linearisation
+from .lifted_operator import finite_part, lifted_operator
+from .rollout import SteppableModel, anchored_rollout, measured_linear_operator
 from .step_rule import HISTORY_LENGTH, LearningProblem, Proposal, StepRule, Trial, UpdateReport
 
 #: Levenberg-Marquardt iterations on the model per trial.
@@ -229,8 +230,7 @@ def predictive_delta(
     damping = FIRST_DAMPING
     accepted = False
     for _ in range(SOLVER_ITERATIONS):
-        p = lifted_jacobian(a, b, output_matrix)
-        p = np.where(np.isfinite(p), p, 0.0)  # keep what is finite; the roll-out judges the rest
+        p = finite_part(lifted_operator(a, b, output_matrix))  # the roll-out judges the rest
         with np.errstate(all="ignore"):
             step = norm_optimal_deltas(p, reference - output, w_bar, s_bar, [damping])[0]
         if not np.all(np.isfinite(step)):
@@ -248,8 +248,7 @@ def predictive_delta(
     if not accepted:
         # the model sees no better input (a degenerate fit); repeating the anchor would teach
         # it nothing, so take the first norm-optimal step, shortened to a quarter radius
-        p = lifted_jacobian(*predict(delta)[1:], output_matrix)
-        p = np.where(np.isfinite(p), p, 0.0)
+        p = finite_part(lifted_operator(*predict(delta)[1:], output_matrix))
         with np.errstate(all="ignore"):
             step = norm_optimal_deltas(p, reference - output, w_bar, s_bar, [FIRST_DAMPING])[0]
         length = step_norm(step, state.input_scale) if np.all(np.isfinite(step)) else 0.0
@@ -328,15 +327,15 @@ class PredictiveRule(StepRule):
         # linear part alone then still gives a direction.
         linear = model.linear_only()
         start = time.perf_counter()
-        p_model, p_linear = (measured_linearisation(m, state.anchor_states, state.anchor_input,
-                                                    problem.output_matrix) for m in (model, linear))
+        p_model, p_linear = (measured_linear_operator(m, state.anchor_states, state.anchor_input,
+                                                      problem.output_matrix) for m in (model, linear))
         seconds["rollout"] = time.perf_counter() - start
         noise = (np.zeros(num_outputs) if problem.noise_std is None
                  else np.asarray(problem.noise_std, dtype=float))
         for attempt, p in ((model, p_model), (linear, p_linear)):
             start = time.perf_counter()
-            w_bar, s_bar = autonomous_weights_or_ones(np.where(np.isfinite(p), p, 0.0),
-                                                      num_outputs, num_inputs, every_output=True)
+            w_bar, s_bar = autonomous_weights_or_ones(finite_part(p), num_outputs, num_inputs,
+                                                      every_output=True)
             seconds["weights"] = seconds.get("weights", 0.0) + time.perf_counter() - start
             start = time.perf_counter()
             delta, predicted_cost, damping, predicted_next = predictive_delta(

@@ -23,9 +23,16 @@ from typing import Optional, Protocol, Tuple
 
 import numpy as np
 
+from .lifted_operator import LiftedJacobian, lifted_operator
 
 #: Steps per roll-out at which the GP variance is evaluated (interpolated in between).
 VARIANCE_POINTS = 128
+#: From this many samples on, single-trajectory roll-outs use the model's fused one-point step
+#: (``step_one``), about 4x faster per step. It rounds differently from the batched ``step``
+#: (relative 1e-11 on the simulated SCARA, where the DTC weights' sum cancels by 1e9), and the
+#: predictive mode's path over trials is that sensitive (docs/BENCHMARKS.md, "Update time"),
+#: so trials up to 3 s at 100 Hz keep the batched arithmetic and their measured results.
+FUSED_MIN_SAMPLES = 301
 
 
 class SteppableModel(Protocol):
@@ -45,6 +52,11 @@ class SteppableModel(Protocol):
     def prior_variances(self) -> np.ndarray:
         """Latent variance far from the data, per state."""
         ...
+
+    # Optional, used when present (GPDynamicsModel has both): ``step_one(x, u, jacobian)``, one
+    # point's mean next state with ``[df/dx, df/du]`` written to ``jacobian``, and
+    # ``measured_step(x_measured, u)``, ``step`` at every measured sample from that same
+    # arithmetic, remembered for the last trajectory.
 
 
 def rollout(
@@ -128,6 +140,21 @@ def rollout_with_jacobian(
     return states[0, 1:] @ output_matrix.T, lifted_jacobian(a[0], b[0], output_matrix)
 
 
+def rollout_with_operator(
+    model: SteppableModel, x0: np.ndarray, inputs: np.ndarray, output_matrix: np.ndarray
+) -> Tuple[np.ndarray, LiftedJacobian]:
+    """As :func:`rollout_with_jacobian`, with ``P`` as a :class:`.LiftedJacobian` (dense only
+    for short trials, :func:`.lifted_operator.lifted_operator`).
+
+    Returns
+    -------
+    y_hat : ndarray, shape (N, O)
+    p : LiftedJacobian
+    """
+    states, a, b = rollout(model, x0, inputs[None])
+    return states[0, 1:] @ output_matrix.T, lifted_operator(a[0], b[0], output_matrix)
+
+
 def anchored_rollout(
     model: SteppableModel, x_measured: np.ndarray, u: np.ndarray, deltas: np.ndarray
 ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -159,13 +186,27 @@ def anchored_rollout(
         ``A_n`` along each predicted trajectory.
     b : ndarray, shape (K, N, M, R)
     """
-    base, _, _ = model.step(x_measured[:-1], u)
     count, num_samples, num_inputs = deltas.shape
     m = x_measured.shape[1]
     states = np.empty((count, num_samples + 1, m))
+    states[:, 0] = x_measured[0]
+    step_one = getattr(model, "step_one", None)
+    if count == 1 and step_one is not None and num_samples >= FUSED_MIN_SAMPLES:
+        # one trajectory (the predictive mode's iterations): the fused single-point step, and
+        # its base from the same arithmetic (remembered over the update's roll-outs)
+        base, a_measured, b_measured = model.measured_step(x_measured, u)
+        if not np.any(deltas[0]):  # what the loop below would give, bit for bit
+            states[0, 1:] = x_measured[1:]
+            return states, a_measured[None].copy(), b_measured[None].copy()
+        jacobians = np.empty((num_samples, m, m + num_inputs))
+        inputs = u + deltas[0]
+        trajectory = states[0]
+        for n in range(num_samples):
+            trajectory[n + 1] = x_measured[n + 1] + (step_one(trajectory[n], inputs[n], jacobians[n]) - base[n])
+        return states, jacobians[None, :, :, :m], jacobians[None, :, :, m:]
+    base, _, _ = model.step(x_measured[:-1], u)
     a = np.empty((count, num_samples, m, m))
     b = np.empty((count, num_samples, m, num_inputs))
-    states[:, 0] = x_measured[0]
     for n in range(num_samples):
         nxt, a[:, n], b[:, n] = model.step(states[:, n], u[n] + deltas[:, n])
         states[:, n + 1] = x_measured[n + 1] + (nxt - base[n])
@@ -184,6 +225,25 @@ def measured_linearisation(
     """
     _, a, b = model.step(x_measured[:-1], u)
     return lifted_jacobian(a, b, output_matrix)
+
+
+def measured_linear_operator(
+    model: SteppableModel, x_measured: np.ndarray, u: np.ndarray, output_matrix: np.ndarray
+) -> LiftedJacobian:
+    """:func:`measured_linearisation` as a :class:`.LiftedJacobian` (matrix-free above
+    :data:`.lifted_operator.DENSE_MAX_SAMPLES` samples).
+
+    Returns
+    -------
+    LiftedJacobian
+        Shape ``(O N, R N)``.
+    """
+    measured_step = getattr(model, "measured_step", None)
+    if measured_step is not None and u.shape[0] >= FUSED_MIN_SAMPLES:
+        _, a, b = measured_step(x_measured, u)  # the roll-outs' arithmetic, remembered
+    else:
+        _, a, b = model.step(x_measured[:-1], u)
+    return lifted_operator(a, b, output_matrix)
 
 
 def sampled_latent_variance(

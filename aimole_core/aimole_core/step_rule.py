@@ -148,13 +148,38 @@ class StepRule(ABC):
     linear_mean: ClassVar[bool] = False
 
     def start(self, problem: LearningProblem, trials: Sequence[Trial]) -> None:
-        """Probing has ended; ``trials`` are all trials so far (the last probe last)."""
+        """Probing has ended.
+
+        Parameters
+        ----------
+        problem : LearningProblem
+        trials : sequence of Trial
+            All trials so far, the last probe last.
+        """
 
     def judge(self, problem: LearningProblem, trial: Trial) -> None:
-        """Learn from ``trial``, the trial that applied this rule's last proposal."""
+        """Learn from a trial.
+
+        Parameters
+        ----------
+        problem : LearningProblem
+        trial : Trial
+            The trial that applied this rule's last proposal.
+        """
 
     def training_trials(self, problem: LearningProblem, trials: Sequence[Trial]) -> List[Trial]:
-        """The trials the model is fitted on (default: the last :data:`HISTORY_LENGTH`)."""
+        """The trials the model is fitted on (default: the last :data:`HISTORY_LENGTH`).
+
+        Parameters
+        ----------
+        problem : LearningProblem
+        trials : sequence of Trial
+            Every observed trial, oldest first.
+
+        Returns
+        -------
+        list of Trial
+        """
         return list(trials[-HISTORY_LENGTH:])
 
     @abstractmethod

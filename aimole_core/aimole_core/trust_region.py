@@ -52,8 +52,8 @@ import numpy as np
 from .dynamics_model import GPDynamicsModel
 from .norm_optimal import norm_optimal_deltas
 from .paper_rule import PaperRule
-from .rollout import (SteppableModel, anchored_rollout, measured_linearisation, output_variance,
-                      rollout_with_jacobian, sampled_latent_variance)
+from .rollout import (SteppableModel, anchored_rollout, measured_linear_operator, output_variance,
+                      rollout_with_operator, sampled_latent_variance)
 from .step_rule import LearningProblem, Trial, UpdateReport
 
 #: Candidate dampings: decades from 1e-6 to 1e1 (1 = paper step included).
@@ -220,8 +220,8 @@ class TrustRegionRule(PaperRule):
     def linearise(self, problem: LearningProblem, model: GPDynamicsModel,
                   trial: Trial) -> Tuple[np.ndarray, np.ndarray]:
         """``(y_hat, P)`` with ``P`` the GP linearised at the measured states."""
-        y_hat, _ = rollout_with_jacobian(model, trial.x[0], trial.u, problem.output_matrix)
-        return y_hat, measured_linearisation(model, trial.x, trial.u, problem.output_matrix)
+        y_hat, _ = rollout_with_operator(model, trial.x[0], trial.u, problem.output_matrix)
+        return y_hat, measured_linear_operator(model, trial.x, trial.u, problem.output_matrix)
 
     def choose_step(self, problem: LearningProblem, model: GPDynamicsModel, trial: Trial,
                     p: np.ndarray, w_bar: np.ndarray, s_bar: np.ndarray):

@@ -275,7 +275,7 @@ class Bag:
         self.path = Path(path)
         if not (self.path / "metadata.yaml").is_file():
             raise FileNotFoundError(f"no rosbag2 bag (metadata.yaml) at {self.path}")
-        with AnyReader([self.path]) as reader:
+        with AnyReader([self.path], default_typestore=typestore()) as reader:
             self.topics = {c.topic: TopicInfo(c.topic, c.msgtype, c.msgcount,
                                               list(c.ext.offered_qos_profiles))
                            for c in reader.connections}
@@ -287,7 +287,7 @@ class Bag:
 
     def _read(self, topics: Iterable[str] | str | None, decode: bool) -> Iterator[tuple]:
         wanted = {topics} if isinstance(topics, str) else (set(topics) if topics else None)
-        with AnyReader([self.path]) as reader:
+        with AnyReader([self.path], default_typestore=typestore()) as reader:
             connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
             if not connections:  # AnyReader reads every topic when given none
                 return
