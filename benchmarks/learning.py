@@ -54,6 +54,10 @@ from baselines import (PdIlcGains, normalized_errors, pd_feedback, pd_type_ilc, 
 from sim_scara import (OUTPUT_MATRIX, ScaraArm, ScaraParams, forward_kinematics,  # noqa: E402
                        reference_motions)
 from sim_scara.measurement import DEFAULT_ANGLE_NOISE  # noqa: E402
+from family_baselines import FAMILY_METHODS, tune_family  # noqa: E402
+from plant_family import REFERENCE_NAME, family_group, held_out_members  # noqa: E402
+from targets import group_runs, targets_table, verdict_table  # noqa: E402
+from trial_records import trial_records  # noqa: E402
 
 SAMPLE_TIME = 0.01
 TRIALS = 15
@@ -103,7 +107,9 @@ def make_arm(variant: Variant, seed: int) -> ScaraArm:
 
 
 def reference_of(variant: Variant, reference_name: str) -> np.ndarray:
-    """The named reference motion for the variant's trial length."""
+    """The named reference motion for the variant's trial length (a family member's own motion)."""
+    if getattr(variant, "reference", None) is not None:
+        return variant.reference
     return reference_motions(SAMPLE_TIME, variant.duration)[reference_name]
 
 
@@ -208,6 +214,8 @@ def run_aimole(variant: Variant, reference_name: str, seed: int, mode: str | Non
         diagnostics.append(record)
     eps = np.asarray(learner.normalized_errors)
     figures = summarise(eps, outputs[-1], reference, variant.params)
+    figures.update(trial_records(outputs, reference, variant.params, arm.noise_std,
+                                 float(np.linalg.norm(reference - outputs[0]))))
     figures["probes"] = sum(d["phase"] == "probing" for d in diagnostics)
     figures["trials"] = diagnostics
     figures["mode"] = learner.mode
@@ -226,8 +234,11 @@ def run_true_model(variant: Variant, reference_name: str, seed: int) -> dict:
     arm = make_arm(variant, seed)
     u0 = first_aimole_input(reference, variant.params, seed)
     run = true_model_ilc(arm, reference, TRIALS, torque_box(variant.params), initial_input=u0)
-    return summarise(normalized_errors(run.outputs, reference), run.outputs[-1], reference,
-                     variant.params)
+    figures = summarise(normalized_errors(run.outputs, reference), run.outputs[-1], reference,
+                        variant.params)
+    figures.update(trial_records(run.outputs, reference, variant.params, arm.noise_std,
+                                 float(np.linalg.norm(reference - run.outputs[0]))))
+    return figures
 
 
 def run_pd_ilc(variant: Variant, reference_name: str, seed: int, gains: PdIlcGains) -> dict:
@@ -239,6 +250,8 @@ def run_pd_ilc(variant: Variant, reference_name: str, seed: int, gains: PdIlcGai
                       torque_box(variant.params))
     figures = summarise(normalized_errors(run.outputs, reference), run.outputs[-1], reference,
                         variant.params)
+    figures.update(trial_records(run.outputs, reference, variant.params, arm.noise_std,
+                                 float(np.linalg.norm(reference - run.outputs[0]))))
     figures["gains"] = asdict(gains)
     return figures
 
@@ -251,10 +264,12 @@ def run_pd_feedback(variant: Variant, reference_name: str, seed: int, gains: tup
     """
     reference = reference_of(variant, reference_name)
     stiffness, damping = (np.asarray(g) for g in gains)
-    output = pd_feedback(make_arm(variant, seed), reference, stiffness, damping)
+    arm = make_arm(variant, seed)
+    output = pd_feedback(arm, reference, stiffness, damping)
     rest = np.linalg.norm(reference - reference[0])
     eps = np.array([np.linalg.norm(reference - output) / rest])
     figures = summarise(eps, output, reference, variant.params)
+    figures.update(trial_records([output], reference, variant.params, arm.noise_std, float(rest)))
     figures["gains"] = {"stiffness": stiffness.tolist(), "damping": damping.tolist()}
     return figures
 
@@ -402,7 +417,7 @@ def run_all(chosen, references, methods, seeds, workers: int, tuned: dict) -> di
         pending = {pool.submit(run_job, m, v, ref, s, tuned.get((m, v.name, ref))):
                    (m, v.name, ref, s) for v in chosen for ref in references for m in methods
                    if m not in ("pd_ilc", "pd_feedback") or (m, v.name, ref) in tuned
-                   for s in seeds}
+                   for s in getattr(v, "seeds", seeds)}  # a family member has its own seed
         total = len(pending) + len(tuning) * len(seeds)
         while tuning or pending:
             done = next(as_completed(list(tuning) + list(pending)))
@@ -414,7 +429,8 @@ def run_all(chosen, references, methods, seeds, workers: int, tuned: dict) -> di
                       flush=True)
                 variant = next(v for v in chosen if v.name == key[1])
                 pending.update({pool.submit(run_job, key[0], variant, key[2], s, tuned[key]):
-                                (key[0], key[1], key[2], s) for s in seeds})
+                                (key[0], key[1], key[2], s)
+                                for s in getattr(variant, "seeds", seeds)})
                 continue
             key = pending.pop(done)
             figures = results[key] = done.result()
@@ -422,6 +438,20 @@ def run_all(chosen, references, methods, seeds, workers: int, tuned: dict) -> di
                   f"{key[3]}: eps@15 {figures['eps15']} tip RMS {figures['tip_rms_mm']:.3f} mm "
                   f"({figures['wall_s']:.0f} s)", flush=True)
     return results
+
+
+def print_targets(results: dict, methods) -> None:
+    """The targets table of issue 10 and, per AI-MOLE method run, its pass/fail lines."""
+    def group_of(variant: str, reference: str) -> str:
+        family = family_group(variant)
+        return family or (reference if variant == "default" else f"{variant}: {reference}")
+
+    groups = group_runs({k: r for k, r in results.items() if k[0] in methods}, group_of)
+    print("\n### Targets of issue 10: median / worst over seeds (family: over members)\n")
+    print(targets_table(groups, LABELS, methods))
+    for method in methods:
+        if method in ("aimole", "trust_region", "paper") or method.startswith("aimole"):
+            print(f"\n{verdict_table(groups, method, LABELS.get(method, method))}")
 
 
 #: The core this process imported (workers fork from it): stamped on every result.
@@ -435,7 +465,8 @@ def main(argv=None) -> int:
     parser.add_argument("--first-seed", type=int, default=0, help="seeds first..first+S-1 (0)")
     parser.add_argument("--references", nargs="+", default=None,
                         choices=list(reference_motions(SAMPLE_TIME)), help="default: all three")
-    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--methods", nargs="+", default=None, choices=METHODS,
+                        help=f"default: all; with --family {' '.join(FAMILY_METHODS)}")
     parser.add_argument("--sweep", action="store_true",
                         help="robustness variants (not the default plant), AI-MOLE default mode")
     parser.add_argument("--variants", nargs="+", default=None,
@@ -450,6 +481,13 @@ def main(argv=None) -> int:
                         help="which baselines' gains --tuned-from supplies (default both)")
     parser.add_argument("--merge", nargs="+", type=Path, default=[],
                         help="JSON files of earlier runs to include in the table and plot")
+    parser.add_argument("--family", action="store_true",
+                        help="held-out members of the randomised family (plant_family.py), "
+                             "baselines tuned on tuning members only (family_baselines.py)")
+    parser.add_argument("--members", type=int, default=10,
+                        help="with --family: held-out members 1000..1000+K-1 (10)")
+    parser.add_argument("--targets", action="store_true",
+                        help="print the targets table of issue 10 for every run in the tables")
     args = parser.parse_args(argv)
     if args.seeds < 0 or args.first_seed < 0 or args.workers < 1:
         parser.error("--seeds and --first-seed must be >= 0, --workers positive")
@@ -460,8 +498,11 @@ def main(argv=None) -> int:
         if not chosen:
             parser.error(f"no variant among {[v.name for v in variants()[1:]]}")
         methods = ["aimole"]
+    elif args.family:
+        chosen, references = held_out_members(args.members), [REFERENCE_NAME]
+        methods = args.methods or list(FAMILY_METHODS)
     else:
-        chosen, methods = variants()[:1], args.methods
+        chosen, methods = variants()[:1], args.methods or list(METHODS)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     args.output.mkdir(parents=True, exist_ok=True)
     _, tuned = load_results(args.tuned_from)
@@ -471,13 +512,18 @@ def main(argv=None) -> int:
     print(f"aimole_core sources {fingerprint}; {args.workers} workers; seeds {list(seeds)}",
           flush=True)
     start = time.perf_counter()
+    if args.family:
+        for member in chosen:
+            print(member.describe(), flush=True)
+        tuned.update(tune_family(chosen, methods, tuned, args.workers))
+        print(f"[{time.perf_counter() - start:6.0f} s] family baselines tuned", flush=True)
     results = run_all(chosen, references, methods, seeds, args.workers, tuned)
     elapsed = time.perf_counter() - start
     new_keys = set(results)
     results = {**merged, **results}
     tuned = {**merged_tuned, **tuned}
 
-    stem = args.tag or ("sweep" if args.sweep else "learning")
+    stem = args.tag or ("sweep" if args.sweep else "family" if args.family else "learning")
     names = [v.name for v in chosen]
     cores = sorted({r.get("aimole_core_sha256", "unrecorded") for r in results.values()})
     if len(cores) > 1:
@@ -489,12 +535,16 @@ def main(argv=None) -> int:
     for key, gains in sorted(tuned.items()):
         if key[1] in names and key[0] in methods:
             print(f"\ntuned {key[0]} gains for {key[2]} ({key[1]}): {gains}")
+    if args.targets:
+        print_targets({k: r for k, r in results.items() if k[1] in names}, methods)
     serialisable = {" | ".join(map(str, key)): value for key, value in sorted(results.items())}
     serialisable["_run"] = {"aimole_core_sha256": fingerprint, "wall_s": elapsed,
                             "workers": args.workers, "argv": sys.argv[1:] if argv is None else argv,
                             "computed_here": sorted(" | ".join(map(str, k)) for k in new_keys),
                             "tuned": {" | ".join(k): v if isinstance(v, tuple) else asdict(v)
                                       for k, v in sorted(tuned.items())}}
+    if args.family:
+        serialisable["_run"]["family"] = {m.name: m.describe() for m in chosen}
     # the figures first: a failing plot must not lose minutes of runs
     (args.output / f"{stem}.json").write_text(json.dumps(serialisable, indent=1))
     plot_curves(results, names, methods, references, args.output / f"{stem}_curves.png")
