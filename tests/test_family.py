@@ -1,0 +1,264 @@
+"""The randomised plant family (benchmarks/plant_family.py) and the targets (benchmarks/targets.py).
+
+The family must be what the issue asks for and the benchmark claims: the same member for the
+same seed, every motion starting and ending at home at rest inside the joint limits (with the
+margin) and within half the torque limits, parameters inside their ranges, tuning and held-out
+members disjoint. The targets' functions are checked on synthetic sequences with known answers.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+import plant_family as family  # noqa: E402
+from sim_scara import HOME_POSE, ScaraParams, reference_torques  # noqa: E402
+from targets import (first_trial, group_runs, median_worst, noise_floor, run_figures,  # noqa: E402
+                     stall_windows, targets_table, value_at, verdict_table, verdicts,
+                     wild_trials)
+
+#: Members checked in full (each takes a few milliseconds).
+CHECKED = family.TUNING_SEEDS + family.HELD_OUT_SEEDS
+
+
+@pytest.fixture(scope="module")
+def members():
+    return family.members(CHECKED)
+
+
+# ---------------------------------------------------------------- the family
+
+
+def test_same_seed_same_member():
+    first, again = family.member(1003), family.member(1003)
+    assert first.params == again.params
+    assert first.noise_scale == again.noise_scale and first.motion == again.motion
+    np.testing.assert_array_equal(first.reference, again.reference)
+    assert family.member(1004).params != first.params
+
+
+def test_tuning_and_held_out_disjoint():
+    assert not set(family.TUNING_SEEDS) & set(family.HELD_OUT_SEEDS)
+    assert len(family.TUNING_SEEDS) >= 10 and len(family.HELD_OUT_SEEDS) >= 10
+    assert family.held_out_members(2)[0].name == "held-out 1000"
+    assert family.tuning_members(1)[0].name == "tuning 0"
+    assert family.family_group("held-out 1003") == "held-out family"
+    assert family.family_group("tuning 3") == "tuning family"
+    assert family.family_group("default") is None
+    assert family.family_group("payload +50 %") is None
+
+
+def test_motions_start_and_end_at_home_at_rest(members):
+    home = np.asarray(HOME_POSE)
+    h = 1e-4
+    for m in members:
+        motion, duration = m.motion, m.duration
+        np.testing.assert_allclose(motion.at(np.array([0.0, duration])), [home, home], atol=1e-12)
+        np.testing.assert_allclose(m.reference[-1], home, atol=1e-12)
+        # at rest (zero velocity and acceleration) the pose leaves home with the cube of time:
+        # doubling the time from the end multiplies the distance by 8 (by 2 with a velocity)
+        for sign, end in ((1.0, 0.0), (-1.0, duration)):
+            near, far = (np.linalg.norm(motion.at(np.array(end + sign * k * h)) - home)
+                         for k in (1, 2))
+            assert near > 0.0 and 7.5 < far / near < 8.5, (m.name, end, far / near)
+        assert 1.0 <= duration <= 6.0
+        assert m.reference.shape == (int(round(duration / family.SAMPLE_TIME)), 2)
+
+
+def test_motions_respect_limits_margin_and_torques(members):
+    for m in members:
+        p = m.params
+        t = np.arange(1, int(round(m.duration / family.CHECK_SAMPLE_TIME)) + 1) \
+            * family.CHECK_SAMPLE_TIME
+        q = m.motion.at(t)
+        assert np.all(q >= np.asarray(p.joint_lower) + family.JOINT_MARGIN), m.name
+        assert np.all(q <= np.asarray(p.joint_upper) - family.JOINT_MARGIN), m.name
+        assert np.all(q[:, 1] >= family.ELBOW_MIN), m.name
+        torques = reference_torques(q, family.CHECK_SAMPLE_TIME, p)
+        assert np.all(np.abs(torques) <= family.TORQUE_FRACTION * np.asarray(p.torque_limits))
+        assert family.infeasibility(m.motion, p) is None
+
+
+def test_infeasible_motions_are_rejected():
+    p = ScaraParams()
+    home = tuple(HOME_POSE)
+    too_far = family.Motion(3.0, (home, (2.4, home[1]), home), (0.0, 1.5, 3.0), (0.0,) * 5)
+    assert family.infeasibility(too_far, p) == "joint limits"
+    too_fast = family.Motion(0.4, (home, (1.0, 1.0), home), (0.0, 0.2, 0.4), (0.0,) * 5)
+    assert family.infeasibility(too_fast, p) == "torque"
+    straight = family.Motion(3.0, (home, (0.0, 0.1), home), (0.0, 1.5, 3.0), (0.0,) * 5)
+    assert family.infeasibility(straight, p) == "elbow"
+
+
+def test_parameter_ranges(members):
+    base = ScaraParams()
+    seen_backlash, seen_elastic = set(), set()
+    for m in members:
+        p = m.params
+        assert 0.0 <= p.payload_mass <= 1.0
+        for c, d in zip(p.coulomb_friction, base.coulomb_friction):
+            assert 0.0 <= c <= 3.0 * d
+        assert 0.005 <= p.friction_velocity <= 0.2
+        for name in ("link_lengths", "gear_ratios"):
+            for value, default in zip(getattr(p, name), getattr(base, name)):
+                assert 0.8 * default <= value <= 1.2 * default, (m.name, name)
+        # centres of mass and torque limits follow their link and gear
+        np.testing.assert_allclose(np.divide(p.link_com, base.link_com),
+                                   np.divide(p.link_lengths, base.link_lengths))
+        np.testing.assert_allclose(np.divide(p.torque_limits, base.torque_limits),
+                                   np.divide(p.gear_ratios, base.gear_ratios))
+        assert 1.0 <= m.noise_scale <= 5.0
+        assert p.backlash in (0.0, family.BACKLASH)
+        seen_backlash.add(p.backlash > 0)
+        seen_elastic.add(p.elastic_payload)
+    assert seen_backlash == {True, False} and seen_elastic == {True, False}
+
+
+def test_friction_velocity_is_log_uniform():
+    rng = np.random.default_rng(0)
+    draws = np.array([family.draw_params(rng)[0].friction_velocity for _ in range(2000)])
+    logs = np.log(draws)
+    low, high = math.log(0.005), math.log(0.2)
+    # uniform in log: half the draws below the geometric middle, a quarter in each quarter
+    assert abs(np.mean(logs < 0.5 * (low + high)) - 0.5) < 0.04
+    assert abs(np.mean(logs < low + 0.25 * (high - low)) - 0.25) < 0.04
+
+
+def test_member_rejects_bad_seed():
+    with pytest.raises(ValueError):
+        family.member(-1)
+    with pytest.raises(ValueError):
+        family.held_out_members(0)
+
+
+# ---------------------------------------------------------------- the targets
+
+
+def test_first_trial_and_value_at():
+    eps = [1.0, 0.9, 0.15, 0.3, 0.01]
+    assert first_trial(eps, 0.2) == 3
+    assert first_trial(eps, 0.02) == 5
+    assert first_trial(eps, 0.005) is None
+    assert first_trial(eps, 1.0) == 1  # at the threshold counts as reached
+    assert value_at(eps, 5) == 0.01 and value_at(eps, 10) is None
+    assert value_at([0.05], 15) == 0.05  # a one-trial run (feedback) at every trial
+
+
+def test_wild_trials():
+    assert wild_trials([1.0, 1.5, 1.51, 5.2, 0.1]) == 2
+
+
+def test_stall_windows_known_answers():
+    # halving exactly every 3 trials: no stall
+    assert stall_windows([1, 1, 1, 0.5, 0.5, 0.5, 0.25], floor=0.0) == 0
+    # flat from trial 1 to 6: windows ending at trials 4, 5, 6 stall
+    assert stall_windows([1, 1, 1, 1, 1, 1], floor=0.0) == 3
+    # a drop of only 40 % per window stalls in every window
+    assert stall_windows([1.0, 0.8, 0.7, 0.6, 0.5, 0.45], floor=0.0) == 3
+    # the best so far counts: a bad trial after a good one is no stall by itself
+    assert stall_windows([1, 0.4, 0.1, 2.0, 0.05, 0.02], floor=0.0) == 0
+    # within 3x the floor there is no more requirement
+    assert stall_windows([1, 0.1, 0.01, 0.01, 0.01, 0.01, 0.01], floor=0.004) == 0
+    assert stall_windows([1, 0.1, 0.01, 0.01, 0.01, 0.01, 0.01], floor=0.001) == 2
+    # reaching the noise band inside a window counts as progress
+    assert stall_windows([1, 1, 1, 0.029], floor=0.01) == 0
+    assert stall_windows([1, 1], floor=0.0) == 0
+
+
+def test_noise_floor_formula():
+    # two angles, 2e-5 rad each, no encoder: sqrt(300 * 2 * 4e-10) / 0.5
+    assert noise_floor([2e-5, 2e-5], 0.0, 300, 0.5) == pytest.approx(math.sqrt(2.4e-7) / 0.5)
+    q = 1e-4
+    assert noise_floor([0.0, 0.0], q, 12, 1.0) == pytest.approx(math.sqrt(2 * 12 * q * q / 12))
+    with pytest.raises(ValueError):
+        noise_floor([1e-5, 1e-5], 0.0, 10, 0.0)
+
+
+def test_noise_floor_matches_simulated_noise():
+    """The formula against the norm of the sensors' own error on an arm at rest."""
+    from sim_scara import ScaraArm
+
+    arm = ScaraArm(ScaraParams(), 0.01, noise_std=1e-4, seed=3)
+    x = arm.run_trial(np.zeros((400, 2)))
+    measured = np.linalg.norm(x[1:, :2] - np.asarray(HOME_POSE))
+    predicted = noise_floor(arm.noise_std[:2], arm.params.encoder_resolution, 400, 1.0)
+    assert measured == pytest.approx(predicted, rel=0.05)
+
+
+def _run(eps, rms=None, peak=None, floor=0.0):
+    run = {"eps": list(eps), "noise_floor": floor}
+    if rms is not None:
+        run.update(tip_rms_mm_per_trial=list(rms), tip_max_mm_per_trial=list(peak))
+    return run
+
+
+#: A learner meeting every target: eps 1, 0.4, 0.15 ... and tip errors well below the bounds.
+GOOD_EPS = [1.0, 0.4, 0.15, 0.07, 0.03, 0.015, 0.008, 0.005, 0.0035, 0.0025, 0.0022, 0.002,
+            0.002, 0.002, 0.002]
+GOOD_RMS = [10 * e for e in GOOD_EPS]
+GOOD_MAX = [30 * e for e in GOOD_EPS]
+
+
+def test_run_figures_and_aggregation():
+    f = run_figures(_run(GOOD_EPS, GOOD_RMS, GOOD_MAX, floor=0.001))
+    assert (f["to_0.2"], f["to_0.02"], f["to_0.005"]) == (3, 6, 8)
+    assert f["eps5"] == 0.03 and f["eps10"] == 0.0025 and f["eps15"] == 0.002
+    assert f["to_tip_rms"] == 7 and f["to_tip_max"] == 6
+    assert f["tip_rms15"] == pytest.approx(0.02) and f["wild"] == 0 and f["stalls"] == 0
+    assert median_worst([3, 5, None]) == (5.0, math.inf)
+    assert median_worst([3, None, None]) == (math.inf, math.inf)
+    assert median_worst([1, "missing"]) == ("missing", "missing")
+    feedback = run_figures({"eps": [0.05], "tip_rms_mm_per_trial": [0.5],
+                            "tip_max_mm_per_trial": [0.8], "noise_floor": 0.001})
+    assert feedback["to_0.2"] == "missing" and feedback["eps10"] == 0.05
+    assert feedback["tip_rms10"] == 0.5
+
+
+def test_verdicts_pass_and_fail():
+    good = [_run(GOOD_EPS, GOOD_RMS, GOOD_MAX, floor=0.001) for _ in range(3)]
+    pd_ilc = [_run([1.0] + [0.5] * 14, [5.0] * 15, [9.0] * 15, floor=0.001)]
+    pd_feedback = [_run([0.05], [0.5], [0.8], floor=0.001)]
+    baselines = {"pd_ilc": pd_ilc, "pd_feedback": pd_feedback}
+    result = verdicts(good, baselines)
+    assert all(result[t][0] is True for t in (1, 2, 3, 4)), result
+    # one slow seed fails target 1 only
+    slow = good[:2] + [_run([1.0, 0.9, 0.5, 0.3, 0.25] + GOOD_EPS[5:], GOOD_RMS, GOOD_MAX, 0.001)]
+    result = verdicts(slow, baselines)
+    assert result[1][0] is False and "2/3" in result[1][1]
+    assert result[2][0] is True
+    # one wild trial fails target 3; a stall too
+    wild = good[:2] + [_run([1.0, 1.6] + GOOD_EPS[2:], GOOD_RMS, GOOD_MAX, 0.001)]
+    assert verdicts(wild, baselines)[3][0] is False
+    stalled = good[:2] + [_run([1, 1, 1, 1] + GOOD_EPS[4:], GOOD_RMS, GOOD_MAX, 0.001)]
+    assert verdicts(stalled, baselines)[3][0] is False
+    # tip max above 0.5 mm at trial 15 fails target 2
+    sharp = good[:2] + [_run(GOOD_EPS, GOOD_RMS, GOOD_MAX[:-1] + [0.6], 0.001)]
+    assert verdicts(sharp, baselines)[2][0] is False
+    # a better feedback controller fails target 4; without baselines it is open
+    better_feedback = {"pd_ilc": pd_ilc, "pd_feedback": [_run([0.001], [0.01], [0.02], 0.001)]}
+    assert verdicts(good, better_feedback)[4][0] is False
+    assert verdicts(good, {})[4][0] is None
+    # without per-trial tip errors or noise floor, targets 2 and 3 cannot be judged
+    bare = [{"eps": GOOD_EPS}]
+    assert verdicts(bare, baselines)[2][0] is None and verdicts(bare, baselines)[3][0] is None
+
+
+def test_tables_render():
+    results = {("aimole", "default", "reach", s): _run(GOOD_EPS, GOOD_RMS, GOOD_MAX, 0.001)
+               for s in range(2)}
+    results.update({("aimole", f"held-out {s}", "random motion", s):
+                    _run([1.0] * 15, [5.0] * 15, [9.0] * 15, 0.001) for s in (1000, 1001)})
+    groups = group_runs(results, lambda v, r: family.family_group(v) or r)
+    assert set(groups) == {"reach", "held-out family"}
+    table = targets_table(groups, {"aimole": "AI-MOLE"})
+    assert "| AI-MOLE | reach | 2 | 3 / 3 | 6 / 6 | 8 / 8 |" in table
+    assert "| AI-MOLE | held-out family | 2 | never / never |" in table
+    lines = verdict_table(groups, "aimole", "AI-MOLE").splitlines()
+    assert lines[0] == "| AI-MOLE: target | reach | held-out family | all |"
+    assert lines[2].startswith("| 1:") and "PASS" in lines[2] and lines[2].endswith("| FAIL |")
