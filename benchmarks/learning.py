@@ -504,6 +504,8 @@ def main(argv=None) -> int:
     else:
         chosen, methods = variants()[:1], args.methods or list(METHODS)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
+    if args.family:
+        seeds = [member.seed for member in chosen]  # each member runs on its own seed
     args.output.mkdir(parents=True, exist_ok=True)
     _, tuned = load_results(args.tuned_from)
     tuned = {key: gains for key, gains in tuned.items() if key[0] in args.reuse_tuned}
