@@ -20,6 +20,12 @@ Usage (from the repository root)::
     PYTHONPATH=aimole_core:sim_scara:benchmarks .venv/bin/python benchmarks/learning.py
     ... benchmarks/learning.py --seeds 1 --methods aimole paper --references reach_and_inject
     ... benchmarks/learning.py --sweep --seeds 1
+    ... benchmarks/learning.py --family --members 10 --targets
+
+``--family`` runs the held-out members of the randomised plant family (``plant_family.py``),
+with the baselines' gains tuned once on tuning members (``family_baselines.py``); ``--targets``
+adds the table of issue 10's targets (``targets.py``) for whatever the tables show. Every run
+records its per-trial tip RMS and maximum and its noise floor (``trial_records.py``).
 """
 
 from __future__ import annotations
