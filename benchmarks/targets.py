@@ -264,7 +264,8 @@ def verdicts(runs: list, baselines: Mapping[str, list]) -> dict:
     n = len(figures)
     result = {}
 
-    met = [all(f[f"to_{t:g}"] is not None and f[f"to_{t:g}"] <= by for t, by in EPS_TARGETS)
+    # a run without trial counts (one trial, no learning) cannot meet target 1
+    met = [all(isinstance(f[f"to_{t:g}"], int) and f[f"to_{t:g}"] <= by for t, by in EPS_TARGETS)
            for f in figures]
     worst = [_cell(median_worst(f[f"to_{t:g}"] for f in figures)[1]) for t, _ in EPS_TARGETS]
     result[1] = (all(met), f"{sum(met)}/{n} seeds; worst trials to 0.2 / 0.02 / 0.005: "

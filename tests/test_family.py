@@ -244,6 +244,8 @@ def test_verdicts_pass_and_fail():
     better_feedback = {"pd_ilc": pd_ilc, "pd_feedback": [_run([0.001], [0.01], [0.02], 0.001)]}
     assert verdicts(good, better_feedback)[4][0] is False
     assert verdicts(good, {})[4][0] is None
+    # a one-trial run (no learning) has no trial counts: target 1 fails, it does not crash
+    assert verdicts(pd_feedback, {})[1][0] is False
     # without per-trial tip errors or noise floor, targets 2 and 3 cannot be judged
     bare = [{"eps": GOOD_EPS}]
     assert verdicts(bare, baselines)[2][0] is None and verdicts(bare, baselines)[3][0] is None
