@@ -126,3 +126,59 @@ class StictionPlant:
             x[n + 1] = np.concatenate([q, dq])
         return x + np.concatenate([1e-4 * self.noise.standard_normal((x.shape[0], 2)),
                                    np.zeros((x.shape[0], 2))], axis=1)
+
+
+class LinearModel:
+    """A known linear model ``x(n+1) = A x(n) + B u(n)`` with the roll-out interface of
+    :class:`aimole_core.GPDynamicsModel` (``step`` gives the next state and its Jacobians)."""
+
+    def __init__(self, a: np.ndarray, b: np.ndarray) -> None:
+        self.a, self.b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        self.num_states = self.a.shape[0]
+
+    def step(self, x: np.ndarray, u: np.ndarray):
+        count = x.shape[0]
+        return (x @ self.a.T + u @ self.b.T, np.broadcast_to(self.a, (count,) + self.a.shape).copy(),
+                np.broadcast_to(self.b, (count,) + self.b.shape).copy())
+
+
+class FeedbackLinearPlant(LinearPlant):
+    """:class:`LinearPlant` that applies a feedback law and records what it applied; an
+    optional input disturbance that differs every trial (seeded)."""
+
+    def __init__(self, sample_time: float = 0.05, disturbance: float = 0.0, seed: int = 0) -> None:
+        super().__init__(sample_time)
+        self.disturbance = disturbance
+        self.rng = np.random.default_rng(seed)
+        self.last_applied_input = None
+
+    def run_trial(self, u: np.ndarray, feedback=None) -> np.ndarray:
+        x = np.empty((u.shape[0] + 1, 4))
+        x[0] = self.x0
+        applied = np.empty_like(u)
+        push = self.disturbance * self.rng.standard_normal(u.shape)
+        for n in range(u.shape[0]):
+            applied[n] = u[n] if feedback is None else feedback.applied_input(n, x[n])
+            x[n + 1] = self.a @ x[n] + self.b @ (applied[n] + push[n])
+        self.last_applied_input = applied
+        return x
+
+
+class LoopedPlant(LinearPlant):
+    """:class:`LinearPlant` inside a PD loop of its own that the learner does not know: the
+    applied input is the learner's plus ``K_p (r(n) - q) - K_d dq`` towards a reference."""
+
+    def __init__(self, reference: np.ndarray, sample_time: float = 0.05) -> None:
+        super().__init__(sample_time)
+        self.reference = reference
+        self.applied = []
+
+    def run_trial(self, u: np.ndarray) -> np.ndarray:
+        x = np.empty((u.shape[0] + 1, 4))
+        x[0] = self.x0
+        applied = np.empty_like(u)
+        for n in range(u.shape[0]):
+            applied[n] = u[n] + 8.0 * (self.reference[n] - x[n, :2]) - 2.0 * x[n, 2:]
+            x[n + 1] = self.a @ x[n] + self.b @ applied[n]
+        self.applied.append(applied)
+        return x

@@ -7,14 +7,19 @@ Public API::
     u = learner.next_input()
     learner.observe(u_applied, x_measured)
 
+Feedback (``AIMOLE(..., feedback=True)``, ``learn(..., feedback=True)``): a time-varying LQR
+law around every learned input, :class:`FeedbackLaw` (:mod:`aimole_core.feedback`).
+
 Step rules (``mode=``): :class:`PredictiveRule` (default), :class:`TrustRegionRule`,
 :class:`PaperRule`, or any :class:`StepRule` of the caller's. Building blocks for benchmarks: :func:`autonomous_weights`, :func:`norm_optimal_step`,
 :class:`GaussianProcess`, :class:`GPDynamicsModel`, :func:`rollout_with_jacobian`.
 """
 
 from .dynamics_model import GPDynamicsModel
+from .feedback import FeedbackLaw, closed_loop_report, design_feedback, riccati_gains
 from .gaussian_process import GaussianProcess, Hyperparameters
-from .learner import AIMOLE, MODES, RULES, LearningResult, learn, learning_update, resolve_rule
+from .learner import (AIMOLE, MODES, RULES, LearningResult, accepts_feedback, learn,
+                      learning_update, resolve_rule)
 from .paper_rule import PaperRule
 from .predictive_step import PredictiveReport, PredictiveRule
 from .step_rule import LearningProblem, Proposal, StepRule, Trial, UpdateReport
@@ -24,6 +29,7 @@ from .rollout import lifted_jacobian, rollout, rollout_with_jacobian
 
 __all__ = [
     "AIMOLE",
+    "FeedbackLaw",
     "GPDynamicsModel",
     "GaussianProcess",
     "Hyperparameters",
@@ -40,13 +46,17 @@ __all__ = [
     "TrustRegionReport",
     "TrustRegionRule",
     "UpdateReport",
+    "accepts_feedback",
     "autonomous_weights",
+    "closed_loop_report",
+    "design_feedback",
     "learn",
     "learning_update",
     "lifted_jacobian",
     "norm_optimal_deltas",
     "norm_optimal_step",
     "resolve_rule",
+    "riccati_gains",
     "rollout",
     "rollout_with_jacobian",
 ]

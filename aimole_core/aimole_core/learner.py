@@ -20,11 +20,19 @@ its *step rule* picks (:class:`.GPDynamicsModel`) and the rule proposes the next
 A caller may pass a :class:`.StepRule` of their own instead of a name.
 The learner always learns from what was applied (``u_applied``), which may differ from its
 proposal. Everything is deterministic given ``seed`` and the observations.
+
+With ``feedback=True`` every learning trial also gets a time-varying LQR law designed from the
+model along the trial the rule predicts (:mod:`.feedback`): the plant applies
+``u_ff(n) - K_n (x(n) - x_pred(n))`` and the learner learns from the applied torques. A plant
+that changes the proposed input in ways the learner does not know (a feedback loop of its
+own) is refused: the rules take their steps from applied inputs, so such a plant would be
+given the same input trial after trial (see :meth:`AIMOLE.observe`).
 """
 
 from __future__ import annotations
 
 import copy
+import inspect
 import time
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional, Sequence, Tuple, Type, Union
@@ -32,10 +40,12 @@ from typing import Dict, List, Optional, Sequence, Tuple, Type, Union
 import numpy as np
 
 from .dynamics_model import GPDynamicsModel
-from .excitation import ExcitationSearch
+from .excitation import ExcitationSearch, noise_std_estimate
+from .feedback import FeedbackLaw, design_feedback
 from .paper_rule import PaperRule
 from .predictive_step import PredictiveRule
-from .step_rule import HISTORY_LENGTH, LearningProblem, StepRule, Trial, UpdateReport
+from .rollout import anchored_rollout
+from .step_rule import HISTORY_LENGTH, LearningProblem, Proposal, StepRule, Trial, UpdateReport
 from .trust_region import TrustRegionRule
 from .validation import (as_finite_array, check_shape, validate_input_limits, validate_mode,
                          validate_output_matrix, validate_reference, validate_sample_time)
@@ -60,12 +70,17 @@ class LearningResult:
     normalized_errors : list of float
         ``eps_j = ||r - y_j|| / ||r - y_1||``.
     inputs : list of ndarray, shape (N, R)
+        The inputs the plant applied (the feedforward plus any feedback).
     outputs : list of ndarray, shape (N, O)
     states : list of ndarray, shape (N+1, M)
     phases : list of str
         ``"probing"`` or ``"learning"``: the phase in which each trial's input was proposed.
     mode : str
         The name of the step rule.
+    feedforward : list of ndarray, shape (N, R)
+        The learner's proposal per trial (equal to ``inputs`` without feedback).
+    feedback : list of FeedbackLaw or None
+        The feedback law of each trial (``None``: feedforward only).
     """
 
     normalized_errors: List[float] = field(default_factory=list)
@@ -74,6 +89,8 @@ class LearningResult:
     states: List[np.ndarray] = field(default_factory=list)
     phases: List[str] = field(default_factory=list)
     mode: str = MODES[0]
+    feedforward: List[np.ndarray] = field(default_factory=list)
+    feedback: List[Optional[FeedbackLaw]] = field(default_factory=list)
 
 
 def resolve_rule(mode: Union[None, str, StepRule]) -> StepRule:
@@ -189,6 +206,9 @@ class AIMOLE:
     num_inputs : int, optional
         ``R`` when no limits are given; defaults to ``R = O`` (one input per output, as for
         fully actuated robots). Must agree with ``input_limits`` if both are given.
+    feedback : bool
+        Design a time-varying LQR feedback law for every learning trial (:mod:`.feedback`,
+        :attr:`feedback_law`); probes stay feedforward only (there is no model yet).
 
     Attributes
     ----------
@@ -206,6 +226,13 @@ class AIMOLE:
         Wall time of the last model fit and update (0 while probing).
     last_report : UpdateReport or None
         Details of the last learning update.
+    feedback_law : FeedbackLaw or None
+        The law to apply around :meth:`next_input` on the next trial (``None``: feedforward only).
+    feedback_refusal : str or None
+        Why the last update sends no law although ``feedback=True`` (``None`` if it sends one or
+        while probing).
+    state_noise : ndarray, shape (M,), or None
+        Measurement noise per state, estimated from the probes like :attr:`noise_std`.
     """
 
     def __init__(
@@ -217,6 +244,7 @@ class AIMOLE:
         mode: Union[None, str, StepRule] = None,
         seed: int = 0,
         num_inputs: Optional[int] = None,
+        feedback: bool = False,
     ) -> None:
         self.reference = validate_reference(reference)
         num_samples, num_outputs = self.reference.shape
@@ -247,6 +275,14 @@ class AIMOLE:
         self.last_update_seconds = 0.0
         self.last_report: Optional[UpdateReport] = None
         self.model: Optional[GPDynamicsModel] = None
+        if not isinstance(feedback, (bool, np.bool_)):
+            raise ValueError(f"feedback must be True or False, got {feedback!r}")
+        self.feedback = bool(feedback)
+        self.feedback_law: Optional[FeedbackLaw] = None
+        self.feedback_refusal: Optional[str] = None
+        self.state_noise: Optional[np.ndarray] = None
+        # consecutive trials whose applied input was not the one the learner chose
+        self._foreign_inputs = 0
 
     @property
     def num_trials(self) -> int:
@@ -285,12 +321,20 @@ class AIMOLE:
         Raises
         ------
         ValueError
-            On wrong shapes or non-finite values; the learner is then unchanged.
+            On wrong shapes or non-finite values; the learner is then unchanged. Also when the
+            applied input differed from the learner's choice (its proposal, or the proposal
+            with :attr:`feedback_law` applied to ``x_measured``) at least as much as from the
+            previous trial's input, on this and the previous trial: the rules step from the
+            applied input, so a
+            plant that keeps altering it (an unknown feedback loop, clipping to limits the
+            learner was not given) would be sent the same input again and again. Once is
+            accepted (a user may try an input of their own).
         """
         u = as_finite_array(u_applied, "u_applied", 2)
         check_shape(u, (self.num_samples, self.num_inputs), "u_applied")
         x = as_finite_array(x_measured, "x_measured", 2)
         check_shape(x, (self.num_samples + 1, self.num_states), "x_measured")
+        foreign = self._foreign_count(u, x)
         outputs = self.output_of(x)
         error_norm = float(np.linalg.norm(self.reference - outputs))
         first = error_norm if self._first_error_norm is None else self._first_error_norm
@@ -306,8 +350,11 @@ class AIMOLE:
         problem = LearningProblem(self.reference, self.output_matrix, self.input_limits,
                                   self.noise_std, self.seed)
         report, model, warm, seconds = self.last_report, self.model, self._warm_starts, 0.0
+        state_noise, law, refusal = self.state_noise, None, None
         if phase == "probing":
             excitation = excitation.proposal_after(outputs, x[0] @ self.output_matrix.T)
+            # the same white-noise floor estimate on every state (velocities included)
+            state_noise = noise_std_estimate(x[1:], excitation.cutoff * 2.0 * self.sample_time)
             if not excitation.finished:
                 next_input = excitation.next_probe()
             else:
@@ -325,15 +372,83 @@ class AIMOLE:
             report.seconds = {"fit": fit_seconds, **report.seconds}
             warm = model.log_hyperparameters
             model = proposal.model or model
+            if self.feedback:
+                feedback_start = time.perf_counter()
+                law, refusal = self._design_law(proposal, model, trials, state_noise)
+                proposal.feedback = law
+                report.seconds["feedback"] = time.perf_counter() - feedback_start
             seconds = time.perf_counter() - start
 
         self._excitation, self.phase, self.rule = excitation, phase, rule
+        self.state_noise, self.feedback_law, self.feedback_refusal = state_noise, law, refusal
+        self._foreign_inputs = foreign
         self._trials = trials
         self._first_error_norm = first
         self.normalized_errors.append(eps)
         self._next_input = next_input
         self.model, self.last_report, self._warm_starts = model, report, warm
         self.last_update_seconds = seconds
+
+    def expected_input(self, x_measured: np.ndarray) -> np.ndarray:
+        """What the plant should have applied on the trial that measured ``x_measured``: the
+        proposal, with :attr:`feedback_law` (if any) applied to the measured states.
+
+        Returns
+        -------
+        ndarray, shape (N, R)
+        """
+        if self.feedback_law is None:
+            return self._next_input.copy()
+        return np.array([self.feedback_law.applied_input(n, x_measured[n])
+                         for n in range(self.num_samples)])
+
+    def _foreign_count(self, u: np.ndarray, x: np.ndarray) -> int:
+        """Consecutive trials (this one included) whose applied input was not the learner's
+        choice; raises when there are two (see :meth:`observe`)."""
+        expected = self.expected_input(x)
+        previous = self._trials[-1].u if self._trials else np.zeros_like(u)
+        deviation = float(np.linalg.norm(u - expected))
+        # the trial tested the learner's step if what it applied is nearer the learner's choice
+        # than the input it started from (the previous trial's; zero before the first)
+        moved = float(np.linalg.norm(u - previous))
+        scale = max(1.0, float(np.max(np.abs(expected))))
+        foreign = deviation >= moved and deviation > 1e-9 * scale * np.sqrt(u.size)
+        count = self._foreign_inputs + 1 if foreign else 0
+        if count >= 2:
+            raise ValueError(
+                f"the applied input was nearer the previous trial's than the learner's choice on "
+                f"two trials in a row (now {deviation:.3g} from the choice, {moved:.3g} from the "
+                f"previous input): something between the learner and the plant alters "
+                "its inputs (a feedback loop, or clipping to limits the learner was not given), "
+                "and steps taken from inputs it did not choose would repeat the same trial. "
+                "Observe the feedforward instead (the closed loop is then the plant), let the "
+                "learner design the feedback (AIMOLE(feedback=True)), or pass input_limits.")
+        return count
+
+    def _design_law(self, proposal: Proposal, model: GPDynamicsModel, trials: Sequence[Trial],
+                    state_noise: Optional[np.ndarray]) -> Tuple[Optional[FeedbackLaw], Optional[str]]:
+        """The LQR law around the proposal, or ``None`` and why it was refused."""
+        states = proposal.predicted_states
+        if states is None:
+            # rules that make no state prediction: the last trial plus the model's change
+            last = trials[-1]
+            with np.errstate(all="ignore"):
+                states = anchored_rollout(model, last.x, last.u, (proposal.input - last.u)[None])[0][0]
+        try:
+            with np.errstate(all="ignore"):
+                # designed on the model's stable linear part where it has one (module notes
+                # of .feedback), along the full model's prediction
+                linear = model.linear_only() if getattr(model, "linear_mean", False) else model
+                law = design_feedback(linear, states, proposal.input, self.output_matrix,
+                                      self.input_limits)
+            if not (law.spectral_radius < 1.0 and np.isfinite(law.transient_gain)):
+                # a loop the model itself calls unstable is never sent to the plant
+                raise ValueError(f"feedback law refused: the closed loop is not stable on the "
+                                 f"model (spectral radius {law.spectral_radius:.4g})")
+            law.check(state_noise, self.input_limits)
+        except (ValueError, np.linalg.LinAlgError) as error:
+            return None, str(error)
+        return law, None
 
 
 def learn(
@@ -346,6 +461,7 @@ def learn(
     mode: Union[None, str, StepRule] = None,
     seed: int = 0,
     num_inputs: Optional[int] = None,
+    feedback: bool = False,
 ) -> LearningResult:
     """Run AI-MOLE on a plant for a number of trials (probes included).
 
@@ -353,7 +469,12 @@ def learn(
     ----------
     plant : object
         Has ``run_trial(u: ndarray (N, R)) -> ndarray (N+1, M)``, same start state each call.
-    reference, output_matrix, sample_time, input_limits, mode, seed, num_inputs
+        With ``feedback=True`` it must also accept ``run_trial(u, feedback=law)`` with a
+        :class:`.FeedbackLaw` (apply ``law.applied_input(n, x_n)`` at every sample ``n`` from
+        the state ``x_n`` it measured, the one it returns as row ``n``) and then expose what it
+        applied as ``plant.last_applied_input`` (ndarray (N, R)); ``run_trial(u)`` without a law
+        stays the plain feedforward trial.
+    reference, output_matrix, sample_time, input_limits, mode, seed, num_inputs, feedback
         As for :class:`AIMOLE`.
     trials : int
         Number of ``run_trial`` calls.
@@ -361,20 +482,51 @@ def learn(
     Returns
     -------
     LearningResult
+
+    Raises
+    ------
+    ValueError
+        Before any trial, if ``feedback`` is set and ``plant.run_trial`` takes no ``feedback``
+        argument (a plant must never run open loop when feedback was asked for); after a trial
+        with feedback, if the plant does not tell what it applied.
     """
     if not hasattr(plant, "run_trial") or not callable(plant.run_trial):
         raise ValueError("plant must have a callable run_trial(u) method")
     if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
         raise ValueError(f"trials must be a positive integer, got {trials!r}")
-    learner = AIMOLE(reference, output_matrix, sample_time, input_limits, mode, seed, num_inputs)
+    if feedback and not accepts_feedback(plant):
+        raise ValueError("feedback=True needs a plant whose run_trial(u, feedback=law) applies the "
+                         f"law; {type(plant).__name__}.run_trial takes no feedback argument")
+    learner = AIMOLE(reference, output_matrix, sample_time, input_limits, mode, seed, num_inputs,
+                     feedback)
     result = LearningResult(mode=learner.mode)
     for _ in range(int(trials)):
-        u = learner.next_input()
+        u, law = learner.next_input(), learner.feedback_law
         result.phases.append(learner.phase)
-        x = np.asarray(plant.run_trial(u), dtype=np.float64)
-        learner.observe(u, x)
-        result.inputs.append(u)
+        if law is None:
+            x, applied = np.asarray(plant.run_trial(u), dtype=np.float64), u
+        else:
+            x = np.asarray(plant.run_trial(u, feedback=law), dtype=np.float64)
+            applied = getattr(plant, "last_applied_input", None)
+            if applied is None:
+                raise ValueError(f"{type(plant).__name__} ran a trial with feedback but has no "
+                                 "last_applied_input: the model must learn from what was applied")
+            applied = np.array(applied, dtype=np.float64)
+        learner.observe(applied, x)
+        result.inputs.append(applied)
+        result.feedforward.append(u)
+        result.feedback.append(law)
         result.states.append(x)
         result.outputs.append(learner.output_of(x))
     result.normalized_errors = list(learner.normalized_errors)
     return result
+
+
+def accepts_feedback(plant) -> bool:
+    """True if ``plant.run_trial`` takes a ``feedback`` keyword argument (or any keyword)."""
+    try:
+        parameters = inspect.signature(plant.run_trial).parameters.values()
+    except (TypeError, ValueError):  # a builtin without a signature: cannot be shown to accept it
+        return False
+    return any(p.name == "feedback" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+               or p.kind == p.VAR_KEYWORD for p in parameters)

@@ -354,4 +354,8 @@ class PredictiveRule(StepRule):
                                   problem.output_of(state.anchor_states), predicted_next,
                                   trust_radius=state.radius, ratio=self.ratio,
                                   anchor=state.anchor, linear_only=attempt is linear)
-        return Proposal(u_next, report, None if attempt is model else attempt)
+        # the states the step's own prediction passes through (a feedback law regulates to them)
+        with np.errstate(all="ignore"):
+            predicted_states = anchored_rollout(attempt, state.anchor_states, state.anchor_input,
+                                                (u_next - state.anchor_input)[None])[0][0]
+        return Proposal(u_next, report, None if attempt is model else attempt, predicted_states)

@@ -25,6 +25,7 @@ from typing import ClassVar, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .dynamics_model import GPDynamicsModel
+from .feedback import FeedbackLaw
 
 #: Trials the dynamics GPs are trained on unless a rule chooses otherwise (the paper's ``H``).
 HISTORY_LENGTH = 3
@@ -128,11 +129,19 @@ class Proposal:
     report : UpdateReport
     model : GPDynamicsModel or None
         The model the step was computed with, if not the fitted one (e.g. its linear part).
+    predicted_states : ndarray, shape (N+1, M), or None
+        The model's predicted states of the next trial under ``input``, where the rule makes
+        that prediction (the feedback is designed along it; see :mod:`.feedback`).
+    feedback : FeedbackLaw or None
+        The feedback law to apply around ``input`` on the next trial (set by :class:`.AIMOLE`
+        with ``feedback=True``).
     """
 
     input: np.ndarray
     report: UpdateReport
     model: Optional[GPDynamicsModel] = field(default=None)
+    predicted_states: Optional[np.ndarray] = field(default=None)
+    feedback: Optional[FeedbackLaw] = field(default=None)
 
 
 class StepRule(ABC):

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 
+from .disturbance import Disturbance
 from .dynamics import ArmDynamics
 from .integration import rk4_zero_order_hold, substeps_for
 from .measurement import DEFAULT_ANGLE_NOISE, JointSensors
@@ -25,8 +26,11 @@ class ScaraArm:
     """Two-joint SCARA in the horizontal plane, sampled with a zero-order hold.
 
     Implements the plant protocol of the learner: :meth:`run_trial` applies a whole input
-    trajectory from the same initial state every time and returns the measured states. The ROS
-    node drives it one sample at a time with :meth:`reset` and :meth:`step`.
+    trajectory from the same initial state every time and returns the measured states; with a
+    feedback law (``run_trial(u, feedback=law)``) it applies the law at every sample from the
+    state it has just measured and records what it applied in :attr:`last_applied_input`. The
+    ROS node drives it one sample at a time with :meth:`reset` and :meth:`step`. Disturbances
+    (``ScaraParams.heartbeat_*``, ``torque_noise``; :mod:`sim_scara.disturbance`) act in both.
 
     Parameters
     ----------
@@ -38,7 +42,8 @@ class ScaraArm:
         Measurement noise, see :func:`sim_scara.measurement.noise_levels`; 0 with
         ``params.encoder_counts_per_rev = 0`` gives exact measurements.
     seed : int or None
-        Seed of the measurement noise: a new arm with the same seed reproduces every trial.
+        Seed of the measurement noise and of the disturbances' variation: a new arm with the
+        same seed reproduces every trial.
     initial_pose : tuple of float
         Joint angles (rad) of the initial state (at rest); the home pose by default.
     substeps : int, optional
@@ -48,6 +53,12 @@ class ScaraArm:
     ----------
     saturation_count : int
         Input samples clipped to the torque limits since the last reset or trial start.
+    last_applied_input : ndarray, shape (N, 2), or None
+        The torques the last :meth:`run_trial` integrated (after saturation; with feedback the
+        feedforward plus the law's correction).
+    last_disturbance_torque : ndarray, shape (N, 2), or None
+        The link-side disturbance torques of the last :meth:`run_trial` (zeros without
+        disturbances).
     """
 
     def __init__(self, params: ScaraParams | None = None, sample_time: float = 0.01,
@@ -73,6 +84,12 @@ class ScaraArm:
         self._limits = np.array(self.params.torque_limits)
         self._full = self._initial_full.tolist()
         self.saturation_count = 0
+        self._disturbance = Disturbance(self.params, self.sample_time, seed)
+        self._disturbance.start_trial()
+        self._sample_index = 0
+        self.last_applied_input: np.ndarray | None = None
+        self.last_disturbance_torque: np.ndarray | None = None
+        self._last_external = (0.0, 0.0)
 
     # ------------------------------------------------------------------ properties
     @property
@@ -126,14 +143,21 @@ class ScaraArm:
         return u
 
     # ------------------------------------------------------------------ simulation
-    def _advance(self, full: list, u1: float, u2: float) -> list:
-        return rk4_zero_order_hold(self._dynamics.derivative, full, u1, u2, self.sample_time,
-                                   self.substeps)
+    def _advance(self, full: list, u1: float, u2: float, external=None) -> list:
+        if external is None:
+            return rk4_zero_order_hold(self._dynamics.derivative, full, u1, u2, self.sample_time,
+                                       self.substeps)
+        derivative = self._dynamics.derivative
+        return rk4_zero_order_hold(lambda z, a, b, xp: derivative(z, a, b, xp, external), full,
+                                   u1, u2, self.sample_time, self.substeps)
 
     def reset(self) -> np.ndarray:
-        """Return to the initial state; give its measurement ``(4,)``."""
+        """Return to the initial state; give its measurement ``(4,)``. A new trial starts: the
+        disturbances draw their realisation for it."""
         self._full = self._initial_full.tolist()
         self.saturation_count = 0
+        self._disturbance.start_trial()
+        self._sample_index = 0
         return self._sensors.measure(self.state)
 
     def step(self, u_sample: np.ndarray) -> np.ndarray:
@@ -147,7 +171,12 @@ class ScaraArm:
         u = as_finite_array(u_sample, "u_sample", last_dim=2, ndim=1)
         u, saturated = self.saturate(u)
         self.saturation_count += int(np.any(saturated))
-        self._full = self._advance(self._full, float(u[0]), float(u[1]))
+        external = None
+        if self._disturbance.active:
+            external = self._disturbance.torque(self._sample_index, self._full[:2])
+        self._last_external = external or (0.0, 0.0)
+        self._full = self._advance(self._full, float(u[0]), float(u[1]), external)
+        self._sample_index += 1
         return self._sensors.measure(self.state)
 
     def simulate(self, u: np.ndarray) -> np.ndarray:
@@ -161,30 +190,58 @@ class ScaraArm:
             trajectory.append(self._advance(trajectory[-1], u1, u2))
         return np.array(trajectory)
 
-    def run_trial(self, u: np.ndarray) -> np.ndarray:
+    def run_trial(self, u: np.ndarray, feedback=None) -> np.ndarray:
         """Apply a torque trajectory from the initial state and measure the states.
 
         Parameters
         ----------
         u : ndarray, shape (N, 2)
             Link-side motor torques (N m), one row per sample; beyond-limit values are saturated.
+            With ``feedback`` the feedforward the law was designed around.
+        feedback : aimole_core.FeedbackLaw, optional
+            Applied at every sample ``n`` as ``feedback.applied_input(n, x_n)`` from the state
+            ``x_n`` just measured (row ``n`` of the result), then saturated. Checked before the
+            trial (finite, designed around ``u``, gains plausible for this arm's sensor noise
+            and torque limits: :meth:`aimole_core.FeedbackLaw.check`).
 
         Returns
         -------
         ndarray, shape (N+1, 4)
             Measured ``[alpha, beta, alpha_dot, beta_dot]``; row 0 is the initial state, row
-            ``n+1`` the state one sample after input row ``n``.
+            ``n+1`` the state one sample after input row ``n``. What was applied is in
+            :attr:`last_applied_input`.
 
         Raises
         ------
         ValueError
-            If ``u`` is not a finite (N, 2) array with N >= 1.
+            If ``u`` is not a finite (N, 2) array with N >= 1, or the feedback law is refused
+            (then the arm has not moved).
         """
         u = self._checked_inputs(u)
-        trajectory = self.simulate(u)
-        self._full = trajectory[-1].tolist()
-        self.saturation_count = int(np.count_nonzero(np.any(self.saturate(u)[1], axis=1)))
-        return self._sensors.measure(trajectory[:, :4])
+        if feedback is not None:
+            if feedback.feedforward.shape != u.shape or not np.array_equal(feedback.feedforward, u):
+                raise ValueError("feedback law refused: it was designed around another feedforward")
+            feedback.check(self.noise_std, (-self._limits, self._limits))
+        elif not self._disturbance.active:
+            # the open-loop trial without disturbances: one noise-free integration, then sensors
+            trajectory = self.simulate(u)
+            self._full = trajectory[-1].tolist()
+            self.saturation_count = int(np.count_nonzero(np.any(self.saturate(u)[1], axis=1)))
+            self.last_applied_input = self.saturate(u)[0]
+            self.last_disturbance_torque = np.zeros_like(u)
+            return self._sensors.measure(trajectory[:, :4])
+        measured = [self.reset()]
+        applied, disturbance = np.empty_like(u), np.empty_like(u)
+        saturated_samples = 0
+        for n in range(u.shape[0]):
+            command = u[n] if feedback is None else feedback.applied_input(n, measured[-1])
+            applied[n], saturated = self.saturate(command)
+            saturated_samples += int(np.any(saturated))
+            measured.append(self.step(applied[n]))
+            disturbance[n] = self._last_external
+        self.saturation_count = saturated_samples
+        self.last_applied_input, self.last_disturbance_torque = applied, disturbance
+        return np.array(measured)
 
     def true_jacobian(self, u: np.ndarray, step: float = JACOBIAN_STEP) -> np.ndarray:
         """Linearisation ``d y / d u`` of the noise-free trial at ``u`` (lifted, time-major).

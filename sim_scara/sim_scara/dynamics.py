@@ -163,7 +163,7 @@ class ArmDynamics:
         return max(rates)
 
     # ----------------------------------------------------------------- equations of motion
-    def derivative(self, z, u1, u2, xp: ModuleType = math) -> list:
+    def derivative(self, z, u1, u2, xp: ModuleType = math, external=None) -> list:
         """Time derivative of the full state.
 
         Parameters
@@ -174,6 +174,9 @@ class ArmDynamics:
             Motor torques at the link side (already saturated).
         xp : module
             ``math`` for floats, ``numpy`` for arrays.
+        external : (float, float), optional
+            Disturbance torques on the links (N m), e.g. ``J(q)^T F`` of a tip force; they act
+            on the link side even with backlash.
 
         Returns
         -------
@@ -185,6 +188,8 @@ class ArmDynamics:
         tau1 = (u1 - self.friction(alpha_dot, 0, xp) + self.end_stop(alpha, alpha_dot, 0)
                 + k_sin * (2.0 * alpha_dot * beta_dot + beta_dot * beta_dot))
         tau2 = self.end_stop(beta, beta_dot, 1) - k_sin * alpha_dot * alpha_dot
+        if external is not None:
+            tau1, tau2 = tau1 + external[0], tau2 + external[1]
         extra = []
         if self.has_backlash:
             theta, theta_dot = z[4], z[5]

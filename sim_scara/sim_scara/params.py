@@ -89,6 +89,20 @@ class ScaraParams:
         Natural frequency of the elastic payload on its mount (Hz).
     payload_damping_ratio : float
         Damping ratio of the elastic payload mount.
+    heartbeat_force : float
+        Peak of the heartbeat-like force on the needle tip (N); 0 switches it off. See
+        :mod:`sim_scara.disturbance`.
+    heartbeat_rate : float
+        Beats per second of that force (Hz).
+    heartbeat_direction : tuple of float
+        Direction of the force in the base frame (normalised).
+    heartbeat_phase_jitter : float
+        Standard deviation (cycles) of the heartbeat's phase, drawn anew every trial; 0 makes
+        the force repeat exactly from trial to trial.
+    heartbeat_rate_jitter : float
+        Relative standard deviation of the heartbeat's rate, drawn anew every trial.
+    torque_noise : tuple of float
+        Standard deviation (N m) of white torque noise on each link, drawn every sample.
     """
 
     link_lengths: tuple[float, float] = (0.225, 0.175)
@@ -114,11 +128,17 @@ class ScaraParams:
     elastic_payload: bool = False
     payload_frequency: float = 25.0
     payload_damping_ratio: float = 0.05
+    heartbeat_force: float = 0.0
+    heartbeat_rate: float = 1.2
+    heartbeat_direction: tuple[float, float] = (0.0, 1.0)
+    heartbeat_phase_jitter: float = 0.0
+    heartbeat_rate_jitter: float = 0.0
+    torque_noise: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         for name in ("link_lengths", "link_masses", "link_com", "link_inertias", "gear_ratios",
                      "rotor_inertias", "viscous_friction", "coulomb_friction", "torque_limits",
-                     "joint_lower", "joint_upper"):
+                     "joint_lower", "joint_upper", "heartbeat_direction", "torque_noise"):
             value = getattr(self, name)
             if len(value) != 2 or not all(math.isfinite(float(v)) for v in value):
                 raise ValueError(f"ScaraParams.{name} must be two finite numbers, got {value!r}")
@@ -131,16 +151,22 @@ class ScaraParams:
             if min(getattr(self, name)) < 0.0:
                 raise ValueError(f"ScaraParams.{name} must be non-negative, got {getattr(self, name)!r}")
         for name in ("payload_mass", "payload_inertia", "stop_damping", "backlash", "gear_damping",
-                     "payload_damping_ratio"):
+                     "payload_damping_ratio", "heartbeat_force", "heartbeat_phase_jitter",
+                     "heartbeat_rate_jitter"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0):
                 raise ValueError(f"ScaraParams.{name} must be finite and >= 0, got {getattr(self, name)!r}")
-        for name in ("friction_velocity", "stop_stiffness", "gear_stiffness", "payload_frequency"):
+        for name in ("friction_velocity", "stop_stiffness", "gear_stiffness", "payload_frequency",
+                     "heartbeat_rate"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0.0):
                 raise ValueError(f"ScaraParams.{name} must be finite and > 0, got {getattr(self, name)!r}")
         if any(lo >= hi for lo, hi in zip(self.joint_lower, self.joint_upper)):
             raise ValueError("ScaraParams.joint_lower must be below joint_upper for both joints")
         if int(self.encoder_counts_per_rev) != self.encoder_counts_per_rev or self.encoder_counts_per_rev < 0:
             raise ValueError("ScaraParams.encoder_counts_per_rev must be a non-negative integer")
+        if min(self.torque_noise) < 0.0:
+            raise ValueError(f"ScaraParams.torque_noise must be non-negative, got {self.torque_noise!r}")
+        if not any(self.heartbeat_direction):
+            raise ValueError("ScaraParams.heartbeat_direction must not be the zero vector")
         if self.elastic_payload and self.payload_mass <= 0.0:
             raise ValueError("ScaraParams.elastic_payload needs a positive payload_mass")
 

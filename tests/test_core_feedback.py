@@ -1,0 +1,228 @@
+"""The time-varying LQR feedback: Riccati recursion, closed-loop stability, laws, learning."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_are
+
+from aimole_core import AIMOLE, FeedbackLaw, closed_loop_report, design_feedback, learn, riccati_gains
+from aimole_core.feedback import windowed_weights
+from core_plants import (FeedbackLinearPlant, LinearModel, LinearPlant, LoopedPlant,  # noqa: F401
+                         NonlinearPlant3, one_blas_thread)
+from test_core_learning import smooth_reference
+
+
+def double_integrators(ts: float = 0.01):
+    """Two unstable-free but marginally stable double integrators (a hard case for LQR)."""
+    a = np.eye(4)
+    a[0, 2] = a[1, 3] = ts
+    b = np.zeros((4, 2))
+    b[0, 0], b[1, 1], b[2, 0], b[3, 1] = 0.5 * ts**2 / 0.3, 0.5 * ts**2 / 0.1, ts / 0.3, ts / 0.1
+    return a, b
+
+
+def test_riccati_recursion_converges_to_the_dare_solution_over_a_long_horizon():
+    a, b = double_integrators()
+    q = np.diag([1e4, 5e3, 1.0, 2.0])
+    r = np.diag([0.1, 0.3])
+    horizon = 4000
+    gains, cost = riccati_gains(np.repeat(a[None], horizon, 0), np.repeat(b[None], horizon, 0),
+                                q, r, terminal=np.zeros((4, 4)))
+    x = solve_discrete_are(a, b, q, r)
+    k = np.linalg.solve(r + b.T @ x @ b, b.T @ x @ a)
+    np.testing.assert_allclose(cost[0], x, rtol=1e-8)
+    np.testing.assert_allclose(gains[0], k, rtol=1e-8)
+    # the last gain sees only one step to go: the one-step optimum with terminal weight 0 is 0
+    np.testing.assert_allclose(gains[-1], 0.0, atol=1e-12)
+
+
+def test_riccati_recursion_is_the_exact_minimiser_on_a_short_time_varying_problem():
+    rng = np.random.default_rng(1)
+    n, m, r_dim = 6, 3, 2
+    a = rng.standard_normal((n, m, m)) * 0.6
+    b = rng.standard_normal((n, m, r_dim))
+    q, r, terminal = np.eye(m), 0.5 * np.eye(r_dim), 2.0 * np.eye(m)
+    gains, cost = riccati_gains(a, b, q, r, terminal)
+    x0 = rng.standard_normal(m)
+
+    def total_cost(inputs):
+        x, total = x0, 0.0
+        for k in range(n):
+            total += x @ q @ x + inputs[k] @ r @ inputs[k]
+            x = a[k] @ x + b[k] @ inputs[k]
+        return total + x @ terminal @ x
+
+    x, inputs = x0, []
+    for k in range(n):
+        inputs.append(-gains[k] @ x)
+        x = a[k] @ x + b[k] @ inputs[-1]
+    inputs = np.array(inputs)
+    best = total_cost(inputs)
+    assert best == pytest.approx(x0 @ cost[0] @ x0, rel=1e-10)
+    for _ in range(20):  # any other input sequence costs more
+        assert total_cost(inputs + 1e-2 * rng.standard_normal(inputs.shape)) > best
+
+
+def test_the_autonomous_design_stabilises_a_known_linear_plant():
+    plant = LinearPlant()
+    num_samples = 60
+    model = LinearModel(plant.a, plant.b)
+    u_ff = 0.3 * np.sin(np.linspace(0, 3, num_samples))[:, None] * np.ones(2)
+    states = np.empty((num_samples + 1, 4))
+    states[0] = plant.x0
+    for n in range(num_samples):
+        states[n + 1] = plant.a @ states[n] + plant.b @ u_ff[n]
+    law = design_feedback(model, states, u_ff, plant.c, horizon=1)
+    closed = plant.a - plant.b @ law.gains
+    radii = np.max(np.abs(np.linalg.eigvals(closed)), axis=1)
+    assert np.all(radii < 1.0) and law.spectral_radius == pytest.approx(radii.max())
+    # the open loop is lightly damped: the feedback must make it decay faster
+    assert radii.max() < np.max(np.abs(np.linalg.eigvals(plant.a)))
+    radius, transient = closed_loop_report(np.repeat(plant.a[None], num_samples, 0),
+                                           np.repeat(plant.b[None], num_samples, 0), law.gains)
+    assert radius == pytest.approx(law.spectral_radius) and np.isfinite(transient)
+    # lifted closed loop from an input disturbance to the outputs is smaller than the open loop's
+    push = 0.2 * np.random.default_rng(0).standard_normal((num_samples, 2))
+    x_open, x_closed = states[0].copy(), states[0].copy()
+    open_error, closed_error = [], []
+    for n in range(num_samples):
+        x_open = plant.a @ x_open + plant.b @ (u_ff[n] + push[n])
+        x_closed = plant.a @ x_closed + plant.b @ (law.applied_input(n, x_closed) + push[n])
+        open_error.append(plant.c @ (x_open - states[n + 1]))
+        closed_error.append(plant.c @ (x_closed - states[n + 1]))
+    assert np.linalg.norm(closed_error) < 0.5 * np.linalg.norm(open_error)
+
+
+def test_windowed_weights_of_the_whole_trial_are_the_ilc_weights():
+    from aimole_core import autonomous_weights, lifted_jacobian
+
+    plant = LinearPlant()
+    a = np.repeat(plant.a[None], 40, 0)
+    b = np.repeat(plant.b[None], 40, 0)
+    w_ilc, s_ilc = autonomous_weights(lifted_jacobian(a, b, plant.c), 2, 2)
+    w, s = windowed_weights(a, b, plant.c, 40)
+    np.testing.assert_allclose(w, w_ilc)
+    np.testing.assert_allclose(s, s_ilc)
+    # one sample: the block norms of C B
+    w1, s1 = windowed_weights(a, b, plant.c, 1)
+    cb = plant.c @ plant.b
+    np.testing.assert_allclose(w1, 1.0 / np.linalg.norm(cb, axis=1))
+    np.testing.assert_allclose(s1, np.linalg.norm(cb, axis=0))
+
+
+def test_a_law_applies_its_gains_within_the_limits_and_refuses_bad_gains():
+    gains = np.zeros((3, 2, 4))
+    gains[:, 0, 0] = 100.0
+    states = np.zeros((4, 4))
+    feedforward = np.full((3, 2), 0.5)
+    law = FeedbackLaw(gains, states, feedforward, (np.array([-1.0, -1.0]), np.array([1.0, 1.0])))
+    np.testing.assert_allclose(law.applied_input(1, np.array([0.001, 0, 0, 0])), [0.4, 0.5])
+    np.testing.assert_allclose(law.applied_input(1, np.array([-1.0, 0, 0, 0])), [1.0, 0.5])
+    law.check(np.full(4, 1e-3))  # 0.1 of a range of 2: plausible
+    with pytest.raises(ValueError, match="implausibly large"):
+        law.check(np.full(4, 0.05))  # one sigma would demand 5 of a range of 2
+    bad = gains.copy()
+    bad[1, 1, 2] = np.nan
+    with pytest.raises(ValueError, match="not all finite"):
+        FeedbackLaw(bad, states, feedforward).check()
+    with pytest.raises(ValueError, match="do not fit"):
+        FeedbackLaw(gains, states[:-1], feedforward)
+
+
+def test_a_plant_without_feedback_support_is_refused_before_any_trial():
+    plant = LinearPlant()
+    calls = []
+    plant.run_trial = lambda u: calls.append(u) or LinearPlant.run_trial(plant, u)
+    reference = smooth_reference(30, [0.3, -0.2], plant.c @ plant.x0)
+    with pytest.raises(ValueError, match="takes no feedback argument"):
+        learn(plant, reference, plant.c, 0.05, trials=3, feedback=True)
+    assert calls == []
+
+
+def test_a_plant_that_does_not_tell_what_it_applied_is_refused():
+    class Silent(LinearPlant):
+        def run_trial(self, u, feedback=None):
+            return LinearPlant.run_trial(self, u)
+
+    plant = Silent()
+    reference = smooth_reference(30, [0.3, -0.2], plant.c @ plant.x0)
+    with pytest.raises(ValueError, match="last_applied_input"):
+        learn(plant, reference, plant.c, 0.05, trials=8, feedback=True)
+
+
+def test_learning_with_feedback_converges_and_learns_from_the_applied_input():
+    plant = FeedbackLinearPlant()
+    reference = smooth_reference(50, [0.3, -0.2], plant.c @ plant.x0)
+    result = learn(plant, reference, plant.c, 0.05, trials=10, feedback=True)
+    eps = result.normalized_errors
+    assert eps[-1] < 0.05, eps
+    laws = [law for law in result.feedback if law is not None]
+    assert laws and all(law.spectral_radius < 1.0 for law in laws)
+    assert all(np.all(np.isfinite(law.gains)) for law in laws)
+    for law, u_ff, u in zip(result.feedback, result.feedforward, result.inputs):
+        if law is not None:
+            np.testing.assert_array_equal(law.feedforward, u_ff)
+    # the recorded inputs are what the plant applied (feedforward plus feedback)
+    np.testing.assert_array_equal(result.inputs[-1], plant.last_applied_input)
+
+
+def test_feedback_rejects_a_non_repeating_disturbance_better_than_feedforward_alone():
+    reference = smooth_reference(50, [0.3, -0.2], LinearPlant().c @ LinearPlant().x0)
+    final = {}
+    for feedback in (False, True):
+        plant = FeedbackLinearPlant(disturbance=0.02, seed=4)
+        result = learn(plant, reference, plant.c, 0.05, trials=10, feedback=feedback)
+        final[feedback] = result.normalized_errors[-1]
+        assert max(result.normalized_errors) < 1.5, result.normalized_errors
+    assert final[True] < 0.8 * final[False], final
+
+
+def test_learning_with_feedback_on_a_nonlinear_plant():
+    class Plant(NonlinearPlant3):
+        def run_trial(self, u, feedback=None):
+            x = np.empty((u.shape[0] + 1, 6))
+            x[0] = self.x0
+            q, dq = self.x0[:3].copy(), self.x0[3:].copy()
+            applied = np.empty_like(u)
+            h = self.ts / 5
+            for n in range(u.shape[0]):
+                applied[n] = u[n] if feedback is None else feedback.applied_input(n, x[n])
+                for _ in range(5):
+                    ddq = (-3.0 * np.sin(q) - 1.2 * dq + 1.5 * applied[n] + 0.5 * np.sin(applied[n])
+                           + self.coupling @ np.sin(q - np.roll(q, 1)))
+                    dq = dq + h * ddq
+                    q = q + h * dq
+                x[n + 1] = np.concatenate([q, dq])
+            self.last_applied_input = applied
+            return x
+
+    plant = Plant()
+    reference = smooth_reference(40, [0.5, -0.4, 0.3], plant.c @ plant.x0)
+    result = learn(plant, reference, plant.c, 0.05, trials=9, num_inputs=3, feedback=True)
+    assert result.normalized_errors[-1] < 0.05, result.normalized_errors
+    assert max(result.normalized_errors) < 1.5
+
+
+def test_an_unknown_feedback_loop_around_the_plant_is_refused_not_frozen():
+    start = LinearPlant()
+    reference = smooth_reference(40, [0.3, -0.2], start.c @ start.x0)
+    plant = LoopedPlant(reference)
+    learner = AIMOLE(reference, plant.c, 0.05)
+    with pytest.raises(ValueError, match="alters its inputs"):
+        for _ in range(6):
+            u = learner.next_input()
+            x = plant.run_trial(u)
+            learner.observe(plant.applied[-1], x)
+    # refused once two trials in a row did not apply the learner's step (here: the probe,
+    # then from the third trial on the loop's own torque), the learner left as it was
+    assert learner.num_trials <= 4
+    assert learner.num_trials == len(learner.normalized_errors)
+
+
+def test_feedback_is_a_boolean_option():
+    plant = LinearPlant()
+    reference = smooth_reference(20, [0.3, -0.2], plant.c @ plant.x0)
+    with pytest.raises(ValueError, match="feedback must be True or False"):
+        AIMOLE(reference, plant.c, 0.05, feedback="yes")
+    assert AIMOLE(reference, plant.c, 0.05, feedback=True).feedback_law is None  # probing
