@@ -57,9 +57,11 @@ from sim_scara.measurement import DEFAULT_ANGLE_NOISE  # noqa: E402
 
 SAMPLE_TIME = 0.01
 TRIALS = 15
-METHODS = ("aimole", "trust_region", "paper", "true_model", "pd_ilc", "pd_feedback")
+METHODS = ("aimole", "aimole_feedback", "trust_region", "paper", "true_model", "pd_ilc",
+           "pd_feedback")
 LABELS = {
     "aimole": "AI-MOLE (default: predictive mode)",
+    "aimole_feedback": "AI-MOLE with LQR feedback",
     "trust_region": "AI-MOLE (trust-region mode)",
     "paper": "AI-MOLE (paper mode)",
     "true_model": "NO-ILC, true linearisation",
@@ -93,6 +95,23 @@ def variants() -> list:
         Variant("backlash + elastic load", base.replace(backlash=5e-4, elastic_payload=True)),
         Variant("1 s trials", base, duration=1.0),
         Variant("6 s trials", base, duration=6.0),
+    ]
+
+
+#: Heartbeat at the needle tip: 2 N peak ("a few newtons"), 1.2 beats per second.
+HEARTBEAT = dict(heartbeat_force=2.0, heartbeat_rate=1.2)
+#: The non-repeating version: each trial its own phase (0.25 cycles std) and rate (10 % std),
+#: plus white torque noise on the links (0.2 and 0.1 N m, a tenth of the Coulomb friction).
+DRIFT = dict(heartbeat_phase_jitter=0.25, heartbeat_rate_jitter=0.1, torque_noise=(0.2, 0.1))
+
+
+def disturbance_variants() -> list:
+    """The default plant and the two disturbed ones of the feedback rows (issue 14)."""
+    base = ScaraParams()
+    return [
+        Variant("default", base),
+        Variant("repeating disturbance", base.replace(**HEARTBEAT)),
+        Variant("non-repeating disturbance", base.replace(**HEARTBEAT, **DRIFT)),
     ]
 
 
@@ -137,6 +156,7 @@ def summarise(eps: np.ndarray, output: np.ndarray, reference: np.ndarray, params
         "tip_rms_mm": float(np.sqrt(np.mean(tip ** 2))),
         "tip_max_mm": float(tip.max()),
         "non_monotonic": int(np.count_nonzero(np.diff(eps) > 0)),
+        "eps_max": float(np.max(eps)),
     }
 
 
@@ -171,25 +191,37 @@ def predicted_output(model, x: np.ndarray, u: np.ndarray, u_next: np.ndarray, re
     return x[1:] @ output_matrix.T + states[0, 1:] @ output_matrix.T - report.predicted_output
 
 
-def run_aimole(variant: Variant, reference_name: str, seed: int, mode: str | None) -> dict:
+def run_aimole(variant: Variant, reference_name: str, seed: int, mode: str | None,
+               feedback: bool = False) -> dict:
     """One AI-MOLE run (the loop of ``aimole_core.learn``) with per-trial diagnostics."""
     reference = reference_of(variant, reference_name)
     arm = make_arm(variant, seed)
     learner = AIMOLE(reference, arm.output_matrix, SAMPLE_TIME,
-                     input_limits=torque_box(variant.params), mode=mode, seed=seed)
+                     input_limits=torque_box(variant.params), mode=mode, seed=seed,
+                     feedback=feedback)
     outputs, diagnostics, predicted_next = [], [], None
     for trial in range(TRIALS):
-        u = learner.next_input()
+        u, law = learner.next_input(), learner.feedback_law
         phase = learner.phase
-        x = arm.run_trial(u)
+        x = arm.run_trial(u, feedback=law)
+        applied = arm.last_applied_input
         outputs.append(learner.output_of(x))
         error_norm = float(np.linalg.norm(reference - outputs[-1]))
         record = {"trial": trial + 1, "phase": phase, "saturated_samples": arm.saturation_count,
-                  "u_peak": np.abs(u).max(0).tolist(), "error_norm": error_norm}
+                  "u_peak": np.abs(applied).max(0).tolist(), "error_norm": error_norm}
+        if feedback:
+            tip = tip_errors_mm(outputs[-1], reference, variant.params)
+            record.update(tip_rms_mm=float(np.sqrt(np.mean(tip**2))), tip_max_mm=float(tip.max()),
+                          feedback_refusal=learner.feedback_refusal if phase == "learning" else None)
+            if law is not None:
+                record.update(feedback=True, spectral_radius=law.spectral_radius,
+                              transient_gain=law.transient_gain, horizon=law.horizon,
+                              margin=law.margin, gain_max=np.abs(law.gains).max((0, 2)).tolist(),
+                              feedback_rms=float(np.sqrt(np.mean((applied - u) ** 2))))
         if predicted_next is not None:
             # what the model that chose this input expected its error to be
             record["predicted_error_norm"] = float(np.linalg.norm(reference - predicted_next))
-        learner.observe(u, x)
+        learner.observe(applied if feedback else u, x)
         report, predicted_next = learner.last_report, None
         if learner.phase == "learning" and report is not None and trial < TRIALS - 1:
             u_next = learner.next_input()
@@ -208,6 +240,9 @@ def run_aimole(variant: Variant, reference_name: str, seed: int, mode: str | Non
         diagnostics.append(record)
     eps = np.asarray(learner.normalized_errors)
     figures = summarise(eps, outputs[-1], reference, variant.params)
+    if feedback:
+        figures["tip_rms_mm_at_10"] = diagnostics[9]["tip_rms_mm"] if TRIALS >= 10 else None
+        figures["tip_max_mm_at_10"] = diagnostics[9]["tip_max_mm"] if TRIALS >= 10 else None
     figures["probes"] = sum(d["phase"] == "probing" for d in diagnostics)
     figures["trials"] = diagnostics
     figures["mode"] = learner.mode
@@ -276,6 +311,8 @@ def run_job(method: str, variant: Variant, reference_name: str, seed: int, tuned
     start = time.perf_counter()
     if method in ("aimole", "trust_region", "paper"):
         figures = run_aimole(variant, reference_name, seed, None if method == "aimole" else method)
+    elif method == "aimole_feedback":
+        figures = run_aimole(variant, reference_name, seed, None, feedback=True)
     elif method == "true_model":
         figures = run_true_model(variant, reference_name, seed)
     elif method == "pd_ilc":
@@ -299,29 +336,53 @@ def _fmt(values: list) -> str:
 
 
 COLUMNS = ("to_0.2", "to_0.02", "eps5", "eps10", "eps15", "tip_rms_mm", "tip_max_mm",
-           "non_monotonic")
+           "non_monotonic", "eps_max")
 
 
 def table(results: dict, variant_name: str, methods, references) -> str:
     """Markdown table, median / worst over seeds, with the mean wall time per run."""
     header = ("| method | reference | seeds | trials to eps<=0.2 | trials to eps<=0.02 | eps@5 "
               "| eps@10 | eps@15 | tip RMS mm @15 | tip max mm @15 | non-monotonic steps "
-              "| probes | wall s/run |")
-    lines = [header, "|" + "---|" * 13]
+              "| max eps | probes | wall s/run |")
+    lines = [header, "|" + "---|" * 14]
     for method in methods:
         for reference_name in references:
             runs = [r for (m, v, ref, _), r in sorted(results.items())
                     if m == method and v == variant_name and ref == reference_name]
             if not runs:
                 continue
-            cells = [_fmt([r[key] for r in runs]) for key in COLUMNS]
+            cells = [_fmt([r.get(key, max(r["eps"]) if key == "eps_max" else None) for r in runs])
+                     for key in COLUMNS]
             if method == "pd_feedback":  # one tracking figure, no trials: eps shown under @15
                 tracking = _fmt([r["eps"][0] for r in runs])
-                cells = ["-", "-", "-", "-", tracking, cells[5], cells[6], "-"]
+                cells = ["-", "-", "-", "-", tracking, cells[5], cells[6], "-", "-"]
             probes = _fmt([r["probes"] for r in runs]) if "probes" in runs[0] else "-"
             wall = f"{np.mean([r['wall_s'] for r in runs]):.0f}"
             lines.append(f"| {LABELS[method]} | {reference_name} | {len(runs)} | "
                          + " | ".join(cells) + f" | {probes} | {wall} |")
+    return "\n".join(lines)
+
+
+def feedback_summary(results: dict, variant_name: str, references) -> str:
+    """Per reference: tip error on trial 10 and the laws' stability figures over every run."""
+    lines = ["| reference | seeds | tip RMS mm @10 | tip max mm @10 | laws sent | laws refused "
+             "| max spectral radius (model) | max transient gain | max gain N m/rad | horizons |",
+             "|" + "---|" * 10]
+    for reference_name in references:
+        runs = [r for (m, v, ref, _), r in sorted(results.items())
+                if m == "aimole_feedback" and v == variant_name and ref == reference_name]
+        if not runs:
+            continue
+        trials = [t for r in runs for t in r["trials"]]
+        laws = [t for t in trials if t.get("feedback")]
+        refused = [t for t in trials if t.get("feedback_refusal")]
+        radius = max((t["spectral_radius"] for t in laws), default=float("nan"))
+        transient = max((t["transient_gain"] for t in laws), default=float("nan"))
+        gain = max((max(t["gain_max"]) for t in laws), default=float("nan"))
+        horizons = sorted({t["horizon"] for t in laws})
+        lines.append(f"| {reference_name} | {len(runs)} | {_fmt([r.get('tip_rms_mm_at_10') for r in runs])} "
+                     f"| {_fmt([r.get('tip_max_mm_at_10') for r in runs])} | {len(laws)} "
+                     f"| {len(refused)} | {radius:.4f} | {transient:.3g} | {gain:.4g} | {horizons} |")
     return "\n".join(lines)
 
 
@@ -440,6 +501,9 @@ def main(argv=None) -> int:
                         help="robustness variants (not the default plant), AI-MOLE default mode")
     parser.add_argument("--variants", nargs="+", default=None,
                         help="with --sweep: names of the variants to run (default: all)")
+    parser.add_argument("--disturbances", action="store_true",
+                        help="the default plant, the repeating and the non-repeating disturbance "
+                             "(the feedback rows); baselines reuse the default plant's gains")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (2)")
     parser.add_argument("--output", type=Path, default=Path("docs/benchmarks"))
     parser.add_argument("--tag", default=None, help="file stem (default: learning / sweep)")
@@ -460,12 +524,17 @@ def main(argv=None) -> int:
         if not chosen:
             parser.error(f"no variant among {[v.name for v in variants()[1:]]}")
         methods = ["aimole"]
+    elif args.disturbances:
+        chosen, methods = disturbance_variants(), args.methods
     else:
         chosen, methods = variants()[:1], args.methods
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     args.output.mkdir(parents=True, exist_ok=True)
     _, tuned = load_results(args.tuned_from)
     tuned = {key: gains for key, gains in tuned.items() if key[0] in args.reuse_tuned}
+    if args.disturbances:  # a user tunes once on the rig; the disturbances come on top
+        tuned.update({(m, v.name, ref): gains for (m, variant, ref), gains in list(tuned.items())
+                      if variant == "default" for v in chosen})
     merged, merged_tuned = load_results(args.merge)
     fingerprint = CORE_AT_IMPORT
     print(f"aimole_core sources {fingerprint}; {args.workers} workers; seeds {list(seeds)}",
@@ -486,6 +555,9 @@ def main(argv=None) -> int:
         seeds_seen = sorted({k[3] for k in results if k[1] == name})
         print(f"\n### {name}: median / worst over seeds {seeds_seen}; aimole_core {cores}\n")
         print(table(results, name, methods, references))
+        if "aimole_feedback" in methods:
+            print(f"\nfeedback laws ({name}):\n")
+            print(feedback_summary(results, name, references))
     for key, gains in sorted(tuned.items()):
         if key[1] in names and key[0] in methods:
             print(f"\ntuned {key[0]} gains for {key[2]} ({key[1]}): {gains}")
