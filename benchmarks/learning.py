@@ -500,7 +500,8 @@ def main(argv=None) -> int:
     parser.add_argument("--sweep", action="store_true",
                         help="robustness variants (not the default plant), AI-MOLE default mode")
     parser.add_argument("--variants", nargs="+", default=None,
-                        help="with --sweep: names of the variants to run (default: all)")
+                        help="with --sweep or --disturbances: names of the variants to run "
+                             "(default: all)")
     parser.add_argument("--disturbances", action="store_true",
                         help="the default plant, the repeating and the non-repeating disturbance "
                              "(the feedback rows); baselines reuse the default plant's gains")
@@ -525,7 +526,10 @@ def main(argv=None) -> int:
             parser.error(f"no variant among {[v.name for v in variants()[1:]]}")
         methods = ["aimole"]
     elif args.disturbances:
-        chosen, methods = disturbance_variants(), args.methods
+        chosen = [v for v in disturbance_variants() if args.variants is None or v.name in args.variants]
+        if not chosen:
+            parser.error(f"no variant among {[v.name for v in disturbance_variants()]}")
+        methods = args.methods
     else:
         chosen, methods = variants()[:1], args.methods
     seeds = range(args.first_seed, args.first_seed + args.seeds)
