@@ -2,8 +2,11 @@
 
 For every reference motion and seed (default simulator, measurement noise on) it runs
 
-* AI-MOLE in its default (``predictive``) mode, in the ``trust_region`` mode (session 1) and in
-  paper mode, probes counted;
+* AI-MOLE in its default (``predictive``) mode, in the ``trust_region`` mode and in paper
+  mode, probes counted;
+* AI-MOLE with the time-varying LQR feedback (``aimole_feedback``: default mode,
+  ``feedback=True``; the arm applies the law every sample, the learner learns from the applied
+  torques);
 * the limit: norm-optimal ILC with the plant's true linearisation, same weights, started from
   the same first input as AI-MOLE (its first probe);
 * PD-type ILC with a zero-phase Q-filter, gains grid-searched per reference (on seed 0);
@@ -13,13 +16,18 @@ For every reference motion and seed (default simulator, measurement noise on) it
 prints one table (median and worst over seeds) with the wall time of every job, writes a plot of
 all learning curves and a JSON file with every figure and, for AI-MOLE, per-trial diagnostics
 (probe count, damping ``lambda``, input-limit activity, GP prediction error, hyperparameters at
-their bounds, saturated samples). ``--sweep`` runs the robustness variants (AI-MOLE default mode).
+their bounds, saturated samples). ``--sweep`` runs the robustness variants (AI-MOLE default mode);
+``--disturbances`` runs the default plant, a repeating heartbeat at the needle tip and a
+non-repeating one (:data:`HEARTBEAT`, :data:`DRIFT`) with the methods given, the baselines with
+the default plant's tuned gains.
 
 Usage (from the repository root)::
 
     PYTHONPATH=aimole_core:sim_scara:benchmarks .venv/bin/python benchmarks/learning.py
     ... benchmarks/learning.py --seeds 1 --methods aimole paper --references reach_and_inject
     ... benchmarks/learning.py --sweep --seeds 1
+    ... benchmarks/learning.py --disturbances --seeds 3 --methods aimole aimole_feedback pd_ilc \
+        pd_feedback --tuned-from docs/benchmarks/learning_seeds012.json --tag feedback
 """
 
 from __future__ import annotations
