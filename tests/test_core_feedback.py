@@ -119,6 +119,9 @@ def test_a_law_applies_its_gains_within_the_limits_and_refuses_bad_gains():
     law = FeedbackLaw(gains, states, feedforward, (np.array([-1.0, -1.0]), np.array([1.0, 1.0])))
     np.testing.assert_allclose(law.applied_input(1, np.array([0.001, 0, 0, 0])), [0.4, 0.5])
     np.testing.assert_allclose(law.applied_input(1, np.array([-1.0, 0, 0, 0])), [1.0, 0.5])
+    bounded = FeedbackLaw(gains, states, feedforward, correction_limit=np.array([0.05, 0.05]))
+    np.testing.assert_allclose(bounded.applied_input(0, np.array([0.01, 0, 0, 0])), [0.45, 0.5])
+    np.testing.assert_allclose(bounded.applied_input(0, np.array([-0.01, 0, 0, 0])), [0.55, 0.5])
     law.check(np.full(4, 1e-3))  # 0.1 of a range of 2: plausible
     with pytest.raises(ValueError, match="implausibly large"):
         law.check(np.full(4, 0.05))  # one sigma would demand 5 of a range of 2
@@ -159,6 +162,11 @@ def test_learning_with_feedback_converges_and_learns_from_the_applied_input():
     assert eps[-1] < 0.05, eps
     laws = [law for law in result.feedback if law is not None]
     assert laws and all(law.spectral_radius < 1.0 for law in laws)
+    # the predictive rule bounds every correction by its trust region's share per sample
+    assert all(law.correction_limit is not None and np.all(law.correction_limit > 0) for law in laws)
+    for law, u_ff, u in zip(result.feedback, result.feedforward, result.inputs):
+        if law is not None:
+            assert np.all(np.abs(u - u_ff) <= law.correction_limit + 1e-12)
     assert all(np.all(np.isfinite(law.gains)) for law in laws)
     for law, u_ff, u in zip(result.feedback, result.feedforward, result.inputs):
         if law is not None:

@@ -161,7 +161,8 @@ def closed_loop_report(a: np.ndarray, b: np.ndarray, gains: np.ndarray) -> Tuple
 
 @dataclass(frozen=True)
 class FeedbackLaw:
-    """``u(n) = clip(u_ff(n) - K_n (x(n) - x_pred(n)), limits)``: what a plant applies per sample.
+    """``u(n) = clip(u_ff(n) + clip(-K_n (x(n) - x_pred(n)), +-c), limits)``: what a plant applies
+    per sample (``c`` the optional per-sample bound of the correction).
 
     Attributes
     ----------
@@ -181,6 +182,10 @@ class FeedbackLaw:
         Window of the lifted maps the weights came from (0 if unknown).
     margin : float
         :func:`margin_ratio` of the design (``nan`` if unknown).
+    correction_limit : ndarray, shape (R,), or None
+        Largest feedback correction per input and sample (``None``: unbounded). The learner
+        sets it from its step rule's trust region (:meth:`.StepRule.feedback_bound`): the
+        correction is an input change the model has not vetted, like a step.
     """
 
     gains: np.ndarray
@@ -192,6 +197,7 @@ class FeedbackLaw:
     weights: Optional[Tuple[np.ndarray, np.ndarray]] = field(default=None, compare=False)
     horizon: int = 0
     margin: float = float("nan")
+    correction_limit: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
         gains = np.array(self.gains, dtype=float)
@@ -211,6 +217,12 @@ class FeedbackLaw:
             low, high = (np.array(np.broadcast_to(v, (feedforward.shape[1],)), dtype=float)
                          for v in self.input_limits)
             object.__setattr__(self, "input_limits", (low, high))
+        if self.correction_limit is not None:
+            limit = np.array(np.broadcast_to(self.correction_limit, (feedforward.shape[1],)),
+                             dtype=float)
+            if np.any(limit < 0.0) or np.any(np.isnan(limit)):
+                raise ValueError(f"correction_limit must be >= 0, got {self.correction_limit!r}")
+            object.__setattr__(self, "correction_limit", limit)
 
     @property
     def num_samples(self) -> int:
@@ -219,7 +231,10 @@ class FeedbackLaw:
 
     def applied_input(self, n: int, x_n: np.ndarray) -> np.ndarray:
         """The input of sample ``n`` for the measured state ``x_n`` (shape ``(R,)``)."""
-        u = self.feedforward[n] - self.gains[n] @ (np.asarray(x_n, dtype=float) - self.states[n])
+        correction = -self.gains[n] @ (np.asarray(x_n, dtype=float) - self.states[n])
+        if self.correction_limit is not None:
+            correction = np.clip(correction, -self.correction_limit, self.correction_limit)
+        u = self.feedforward[n] + correction
         if self.input_limits is not None:
             u = np.clip(u, self.input_limits[0], self.input_limits[1])
         return u
@@ -317,7 +332,8 @@ def margin_ratio(b: np.ndarray, cost_to_go: np.ndarray, r: np.ndarray) -> float:
 
 def design_feedback(model: SteppableModel, states: np.ndarray, feedforward: np.ndarray,
                     output_matrix: np.ndarray, input_limits: InputLimits = None,
-                    horizon: Optional[int] = None, weight_ratio: float = 1.0) -> FeedbackLaw:
+                    horizon: Optional[int] = None, weight_ratio: float = 1.0,
+                    correction_limit: Optional[np.ndarray] = None) -> FeedbackLaw:
     """The LTV-LQR law around a predicted trial, with the autonomous weights (module notes).
 
     Parameters
@@ -336,6 +352,8 @@ def design_feedback(model: SteppableModel, states: np.ndarray, feedforward: np.n
         (:func:`margin_ratio` at most 1; module notes).
     weight_ratio : float
         Multiplies ``Q`` against ``R``; 1 is the autonomous design.
+    correction_limit : ndarray, shape (R,), optional
+        :attr:`FeedbackLaw.correction_limit`.
 
     Returns
     -------
@@ -367,5 +385,5 @@ def design_feedback(model: SteppableModel, states: np.ndarray, feedforward: np.n
             break
     radius, transient = closed_loop_report(a, b, gains)
     return FeedbackLaw(gains, states, feedforward, input_limits, radius, transient, (w_bar, s_bar),
-                       int(h), margin)
+                       int(h), margin, correction_limit)
 

@@ -374,7 +374,8 @@ class AIMOLE:
             model = proposal.model or model
             if self.feedback:
                 feedback_start = time.perf_counter()
-                law, refusal = self._design_law(proposal, model, trials, state_noise)
+                law, refusal = self._design_law(proposal, model, trials, state_noise,
+                                                rule.feedback_bound(problem))
                 proposal.feedback = law
                 report.seconds["feedback"] = time.perf_counter() - feedback_start
             seconds = time.perf_counter() - start
@@ -426,8 +427,10 @@ class AIMOLE:
         return count
 
     def _design_law(self, proposal: Proposal, model: GPDynamicsModel, trials: Sequence[Trial],
-                    state_noise: Optional[np.ndarray]) -> Tuple[Optional[FeedbackLaw], Optional[str]]:
-        """The LQR law around the proposal, or ``None`` and why it was refused."""
+                    state_noise: Optional[np.ndarray], bound: Optional[np.ndarray]
+                    ) -> Tuple[Optional[FeedbackLaw], Optional[str]]:
+        """The LQR law around the proposal (its correction within ``bound``), or ``None`` and
+        why it was refused."""
         states = proposal.predicted_states
         if states is None:
             # rules that make no state prediction: the last trial plus the model's change
@@ -440,7 +443,7 @@ class AIMOLE:
                 # of .feedback), along the full model's prediction
                 linear = model.linear_only() if getattr(model, "linear_mean", False) else model
                 law = design_feedback(linear, states, proposal.input, self.output_matrix,
-                                      self.input_limits)
+                                      self.input_limits, correction_limit=bound)
             if not (law.spectral_radius < 1.0 and np.isfinite(law.transient_gain)):
                 # a loop the model itself calls unstable is never sent to the plant
                 raise ValueError(f"feedback law refused: the closed loop is not stable on the "

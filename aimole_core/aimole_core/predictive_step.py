@@ -315,6 +315,15 @@ class PredictiveRule(StepRule):
     def training_trials(self, problem: LearningProblem, trials: Sequence[Trial]) -> List[Trial]:
         return model_trials(self.improving, self.others, self.state, HISTORY_LENGTH)
 
+    def feedback_bound(self, problem: LearningProblem) -> Optional[np.ndarray]:
+        # the trust radius shared equally by every sample and input: a correction within it
+        # keeps ||delta_fb||_q <= radius, so a shrinking radius (failed steps) also reins in
+        # a feedback that regulates to a wrong prediction
+        if self.state is None:
+            return None
+        size = self.state.anchor_input.size
+        return self.state.input_scale * self.state.radius / np.sqrt(size)
+
     def propose(self, problem: LearningProblem, model: GPDynamicsModel,
                 trials: Sequence[Trial]) -> Proposal:
         state = self.state

@@ -184,6 +184,13 @@ class StepRule(ABC):
         Proposal
         """
 
+    def feedback_bound(self, problem: LearningProblem) -> Optional[np.ndarray]:
+        """Largest feedback correction per input and sample for the next trial (shape
+        ``(R,)``), or ``None`` for no bound (the default). A rule with a trust region bounds the
+        correction like its own steps: it changes the input where the model has not been
+        checked."""
+        return None
+
     def describe(self) -> str:
         """One line for logs: the rule's name."""
         return self.name or type(self).__name__
