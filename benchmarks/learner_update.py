@@ -23,7 +23,7 @@ Printed per ``N``:
 Then one seed of learning curves on ``reach_and_inject`` (3 s trial) at 100 Hz and at 1 kHz,
 15 trials each, and eps at trial 15 of both.
 
-Run: ``PYTHONPATH=aimole_core:sim_scara:scara_task .venv/bin/python benchmarks/learner_update.py``
+Run: ``PYTHONPATH=aimole_core:scara_task:sim_scara .venv/bin/python benchmarks/learner_update.py``
 (``--sizes``, ``--warm``, ``--no-curves``).
 """
 

@@ -314,6 +314,15 @@ class PredictiveRule(StepRule):
     def training_trials(self, problem: LearningProblem, trials: Sequence[Trial]) -> List[Trial]:
         return model_trials(self.improving, self.others, self.state, HISTORY_LENGTH)
 
+    def feedback_bound(self, problem: LearningProblem) -> Optional[np.ndarray]:
+        # the trust radius shared equally by every sample and input: a correction within it
+        # keeps ||delta_fb||_q <= radius, so a shrinking radius (failed steps) also reins in
+        # a feedback that regulates to a wrong prediction
+        if self.state is None:
+            return None
+        size = self.state.anchor_input.size
+        return self.state.input_scale * self.state.radius / np.sqrt(size)
+
     def propose(self, problem: LearningProblem, model: GPDynamicsModel,
                 trials: Sequence[Trial]) -> Proposal:
         state = self.state
@@ -353,4 +362,8 @@ class PredictiveRule(StepRule):
                                   problem.output_of(state.anchor_states), predicted_next,
                                   trust_radius=state.radius, ratio=self.ratio,
                                   anchor=state.anchor, linear_only=attempt is linear)
-        return Proposal(u_next, report, None if attempt is model else attempt)
+        # the states the step's own prediction passes through (a feedback law regulates to them)
+        with np.errstate(all="ignore"):
+            predicted_states = anchored_rollout(attempt, state.anchor_states, state.anchor_input,
+                                                (u_next - state.anchor_input)[None])[0][0]
+        return Proposal(u_next, report, None if attempt is model else attempt, predicted_states)
