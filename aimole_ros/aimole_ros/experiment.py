@@ -44,6 +44,7 @@ from rich.table import Table
 
 from aimole_ros import topics
 from aimole_ros.conversions import PHASE_CODES
+from aimole_ros.node_main import raise_keyboard_interrupt
 
 #: The processes of an experiment, in start order: (name, module run with ``python -m``).
 NODES: tuple[tuple[str, str], ...] = (
@@ -233,10 +234,6 @@ class ProgressTable:
         return table
 
 
-def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
-
-
 def run_experiment(settings: ExperimentSettings, console: Console | None = None) -> int:
     """Run the experiment; return the process exit code (0 when every trial ran).
 
@@ -263,7 +260,7 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     # Our own handlers: Ctrl-C and SIGTERM must reach the cleanup below, which stops the nodes
     # (they run in their own sessions, so nobody else would).
     rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
-    previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    previous_sigterm = signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
     watcher = rclpy.create_node("aimole_experiment", context=context)
     progress_sub = watcher.create_subscription(
         LearningProgress, topics.PROGRESS, progress.on_progress, topics.PROGRESS_QOS

@@ -92,9 +92,7 @@ def check_trial(trial: TrialData, reference: Reference | None, expected_index: i
     if trial.trial_index != expected_index:
         raise MessageError(f"trial index {trial.trial_index} out of sequence, expected "
                            f"{expected_index}")
-    if trial.num_samples != reference.num_samples or trial.sample_time != reference.sample_time:
-        raise MessageError(f"result has {trial.num_samples} samples at {trial.sample_time} s, "
-                           f"reference {reference.num_samples} at {reference.sample_time} s")
+    reference.check_sampling(trial, "result")
 
 
 class LearnerNode(Node):

@@ -64,6 +64,11 @@ def node_arguments(prog: str, description: str, args: Sequence[str] | None,
     return argv
 
 
+def raise_keyboard_interrupt(signum: int, frame: object) -> None:
+    """Signal handler (SIGTERM) that stops like Ctrl-C, so the cleanup of ``main`` runs."""
+    raise KeyboardInterrupt
+
+
 def spin_until_shutdown(node: Node, period: float = 0.2) -> None:
     """Spin ``node`` until its context shuts down (SIGINT/SIGTERM).
 

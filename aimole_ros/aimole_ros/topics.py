@@ -1,20 +1,8 @@
 """Names and quality-of-service profiles of every topic and service of the AI-MOLE rig.
 
 One table shared by the nodes, the recorder and the replay tool, so that a publisher and its
-subscribers (and the bag's ``offered_qos_profiles``) can never disagree.
-
-=============================  ======================================  ==============================
-topic / service                type                                    QoS
-=============================  ======================================  ==============================
-``/joint_states``              ``sensor_msgs/msg/JointState``          reliable, volatile, depth 1000
-``/effort_controller/commands``  ``std_msgs/msg/Float64MultiArray``    reliable, volatile, depth 1000
-``/aimole/reference``          ``trajectory_msgs/msg/JointTrajectory`` reliable, transient-local, 1
-``/aimole/input_trajectory``   ``aimole_msgs/msg/InputTrajectory``     reliable, transient-local, 1
-``/aimole/trial_result``       ``aimole_msgs/msg/TrialResult``         reliable, volatile, depth 10
-``/aimole/progress``           ``aimole_msgs/msg/LearningProgress``    reliable, volatile, depth 100
-``/aimole/learner_config``     ``std_msgs/msg/String`` (JSON)          reliable, transient-local, 1
-``/scara/reset``               ``std_srvs/srv/Trigger``                service
-=============================  ======================================  ==============================
+subscribers (and the bag's ``offered_qos_profiles``) can never disagree: :data:`EXPERIMENT_TOPICS`
+(and the reset service ``/scara/reset``, ``std_srvs/srv/Trigger``).
 
 The streaming topics are reliable with a deep queue because the lockstep simulator answers
 every command with exactly one joint state: a dropped sample would stall the trial.
@@ -36,11 +24,9 @@ LEARNER_CONFIG = "/aimole/learner_config"
 RESET_SERVICE = "/scara/reset"
 
 
-
 def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE, durability=durability
-    )
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE, durability=durability)
 
 
 STREAM_QOS = _reliable(1000, DurabilityPolicy.VOLATILE)

@@ -40,27 +40,19 @@ import numpy as np
 import rclpy
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from aimole_ros import topics
-from aimole_ros.conversions import (
-    InputTrajectoryData,
-    MessageError,
-    Reference,
-    TrialData,
-    effort_command_msg,
-    input_trajectory_from_msg,
-    joint_state_names,
-    joint_state_sample,
-    reference_to_msg,
-    trial_result_to_msg,
-)
-from aimole_ros.node_main import node_arguments
+from aimole_ros.conversions import (InputTrajectoryData, MessageError, Reference, TrialData,
+                                    effort_command_msg, input_trajectory_from_msg,
+                                    joint_state_names, joint_state_sample, reference_to_msg,
+                                    trial_result_to_msg)
+from aimole_ros.node_main import node_arguments, raise_keyboard_interrupt
 from aimole_ros.parameters import declare_parameters
 from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
@@ -76,6 +68,7 @@ EXIT_BAD_PARAMETERS = 3
 # How long the learner may be absent from the graph before it counts as gone [s]: a short
 # gap is discovery noise, a longer one a dead process.
 _LEARNER_GONE_GRACE_S = 2.0
+
 
 class TrialAborted(Exception):
     """A trial ended for safety; the message is the reason."""
@@ -276,8 +269,7 @@ class TrialManagerNode(Node):
             measured.append(initial)
             self._raise_if_unsafe(0, initial)
             self._bounds = self._limits.tracking_bounds(reference.positions, initial[: len(self._joint_names)])
-            stream = self._stream_lockstep if self._timing == "lockstep" else self._stream_realtime
-            stream(reference, inputs, applied, measured)
+            self._stream(reference, inputs, applied, measured)
         except (TrialAborted, KeyboardInterrupt) as abort:
             self.command_zero()
             cause = "interrupted (SIGINT/SIGTERM)" if isinstance(abort, KeyboardInterrupt) else str(abort)
@@ -299,31 +291,28 @@ class TrialManagerNode(Node):
         if reason is not None:
             raise TrialAborted(reason)
 
-    def _stream_lockstep(self, reference: Reference, inputs: np.ndarray, applied: list, measured: list) -> None:
+    def _stream(self, reference: Reference, inputs: np.ndarray, applied: list, measured: list) -> None:
+        """Lockstep: wait for the state answering each command; realtime: sample at each tick."""
+        start = time.monotonic()
+        last_count, last_time = len(self._received_states), start
         for n, torque in enumerate(inputs):
             before = len(self._received_states)
             self._command_pub.publish(effort_command_msg(torque))
             applied.append(torque)
-            if not self._spin_until(lambda: len(self._received_states) > before, self._robot_timeout):
-                raise TrialAborted(f"robot silent: no joint state for {self._robot_timeout} s at sample {n + 1}")
-            state = self._received_states[before]
-            measured.append(state)
-            self._raise_if_unsafe(n + 1, state, reference.positions[n])
-
-    def _stream_realtime(self, reference: Reference, inputs: np.ndarray, applied: list, measured: list) -> None:
-        start = time.monotonic()
-        last_count, last_time = len(self._received_states), start
-        for n, torque in enumerate(inputs):
-            self._command_pub.publish(effort_command_msg(torque))
-            applied.append(torque)
-            tick = start + (n + 1) * self._sample_time
-            while (now := time.monotonic()) < tick:  # wake at the tick, not a poll period later
-                self._executor.spin_once(timeout_sec=tick - now)
-            if len(self._received_states) > last_count:
-                last_count, last_time = len(self._received_states), now
-            elif now - last_time > self._robot_timeout:
-                raise TrialAborted(f"robot silent: no joint state for {self._robot_timeout} s at sample {n + 1}")
-            state = self._received_states[-1]
+            silent = f"robot silent: no joint state for {self._robot_timeout} s at sample {n + 1}"
+            if self._timing == "lockstep":
+                if not self._spin_until(lambda: len(self._received_states) > before, self._robot_timeout):
+                    raise TrialAborted(silent)
+                state = self._received_states[before]
+            else:
+                tick = start + (n + 1) * self._sample_time
+                while (now := time.monotonic()) < tick:  # wake at the tick, not a poll period later
+                    self._executor.spin_once(timeout_sec=tick - now)
+                if len(self._received_states) > last_count:
+                    last_count, last_time = len(self._received_states), now
+                elif now - last_time > self._robot_timeout:
+                    raise TrialAborted(silent)
+                state = self._received_states[-1]
             measured.append(state)
             self._raise_if_unsafe(n + 1, state, reference.positions[n])
 
@@ -342,11 +331,6 @@ class TrialManagerNode(Node):
         self._result_pub.publish(trial_result_to_msg(trial, self.get_clock().now().to_msg()))
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    """SIGTERM handler: stop like Ctrl-C, so the running trial is aborted with zero torque."""
-    raise KeyboardInterrupt
-
-
 def main(args: list[str] | None = None) -> None:
     """Run the experiment and exit with its code (see the module docstring).
 
@@ -355,7 +339,7 @@ def main(args: list[str] | None = None) -> None:
     """
     rclpy.init(args=node_arguments(NODE_NAME, __doc__, args, PARAMETERS),
                signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
     code = EXIT_ABORTED
     node = None
     try:

@@ -84,7 +84,4 @@ def check_input(data: InputTrajectoryData, references: list[Reference], trials: 
         raise MessageError(f"input is for unknown reference {data.reference_name!r}")
     if data.trial_index >= trials:
         raise MessageError(f"trial index {data.trial_index} beyond the {trials} trials run")
-    if data.num_samples != reference.num_samples or data.sample_time != reference.sample_time:
-        raise MessageError(
-            f"input has {data.num_samples} samples at {data.sample_time} s, reference "
-            f"{reference.name!r} has {reference.num_samples} at {reference.sample_time} s")
+    reference.check_sampling(data, "input")

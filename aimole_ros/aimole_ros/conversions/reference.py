@@ -47,6 +47,12 @@ class Reference:
         """Number of samples ``N``."""
         return self.positions.shape[0]
 
+    def check_sampling(self, data, what: str) -> None:
+        """Raise :class:`MessageError` unless ``data`` has this reference's samples and spacing."""
+        if data.num_samples != self.num_samples or data.sample_time != self.sample_time:
+            raise MessageError(f"{what} has {data.num_samples} samples at {data.sample_time} s, "
+                               f"reference {self.name!r} {self.num_samples} at {self.sample_time} s")
+
 
 def reference_to_msg(reference: Reference, stamp: Time | None = None) -> JointTrajectory:
     """Encode a :class:`Reference` as a ``JointTrajectory`` (name in ``header.frame_id``)."""
