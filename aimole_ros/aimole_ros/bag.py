@@ -113,14 +113,12 @@ def qos_from_rosbags(qos: Qos) -> Any:
 
 @dataclass
 class _Split:
-    """One file of the bag: the open one (with its writer) or a closed one."""
+    """One closed file of the bag, with the time span and counts its rosbags writer kept."""
 
     path: str
-    writer: Writer | None = None
-    connections: dict[str, Any] = field(default_factory=dict)
-    start: int | None = None
-    end: int = 0
-    counts: dict[str, int] = field(default_factory=dict)
+    start: int
+    end: int
+    counts: dict[str, int]
 
 
 class BagWriter:
@@ -143,14 +141,15 @@ class BagWriter:
         self._topics = {name: (msg_type, qos_to_rosbags(qos))
                         for name, (msg_type, qos) in topics.items()}
         self._splits: list[_Split] = []  # the closed files, listed in metadata.yaml
-        self._open: _Split | None = None
+        self._writer: Writer | None = None  # the open split
+        self._connections: dict[str, Any] = {}
         self._closed = False
         self._write_metadata()
 
     @property
     def pending_messages(self) -> int:
         """Messages in the open split (on disk only once it is closed)."""
-        return sum(self._open.counts.values()) if self._open else 0
+        return sum(self._writer.counts.values()) if self._writer else 0
 
     def write(self, topic: str, message: Any, log_time_ns: int) -> None:
         """Add one message: CDR bytes (stored unchanged) or an rclpy message of the topic's type.
@@ -171,23 +170,19 @@ class BagWriter:
         msg_type = self._topics[topic][0]
         data = bytes(message) if isinstance(message, (bytes, bytearray, memoryview)) \
             else cdr_bytes(message, msg_type)
-        split = self._open or self._open_split()
-        split.writer.write(split.connections[topic], int(log_time_ns), data)
-        split.start = log_time_ns if split.start is None else min(split.start, log_time_ns)
-        split.end = max(split.end, log_time_ns)
-        split.counts[topic] = split.counts.get(topic, 0) + 1
+        (self._writer or self._open_split()).write(self._connections[topic], int(log_time_ns), data)
 
     def split(self) -> None:
         """Close the open file, move it into the bag and list it in ``metadata.yaml``."""
-        if self._open is None:
+        if self._writer is None:
             return
-        split, self._open = self._open, None
-        split.writer.close()
-        staged = split.writer.path
-        os.replace(staged / f"{staged.name}.mcap", self.bag_dir / split.path)
+        writer, self._writer = self._writer, None
+        writer.close()
+        path = f"{self.bag_dir.name}_{len(self._splits)}.mcap"
+        os.replace(writer.path / f"{writer.path.name}.mcap", self.bag_dir / path)
         shutil.rmtree(self.bag_dir / _STAGING)
-        split.writer, split.connections = None, {}
-        self._splits.append(split)
+        self._splits.append(_Split(path, writer.min_timestamp, writer.max_timestamp,
+                                   {c.topic: writer.counts[c.id] for c in writer.connections}))
         self._write_metadata()
 
     def close(self) -> None:
@@ -202,16 +197,14 @@ class BagWriter:
     def __exit__(self, *exc_info: object) -> None:
         self.close()
 
-    def _open_split(self) -> _Split:
-        index = len(self._splits)
-        writer = Writer(self.bag_dir / _STAGING / f"split_{index}", version=9,
-                        storage_plugin=StoragePlugin.MCAP)
-        writer.open()
-        self._open = _Split(f"{self.bag_dir.name}_{index}.mcap", writer, {
-            name: writer.add_connection(name, msg_type, typestore=typestore(),
-                                        offered_qos_profiles=[qos])
-            for name, (msg_type, qos) in self._topics.items()})
-        return self._open
+    def _open_split(self) -> Writer:
+        self._writer = Writer(self.bag_dir / _STAGING / f"split_{len(self._splits)}", version=9,
+                              storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._connections = {name: self._writer.add_connection(
+            name, msg_type, typestore=typestore(), offered_qos_profiles=[qos])
+            for name, (msg_type, qos) in self._topics.items()}
+        return self._writer
 
     def _write_metadata(self) -> None:
         def span(start: int, end: int) -> dict[str, Any]:

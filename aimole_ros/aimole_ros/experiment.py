@@ -204,18 +204,13 @@ class ProgressTable:
     def show_new(self, shown: int, live: Live | None, console: Console) -> int:
         """Show what arrived after the first ``shown`` entries; return the new count."""
         count = len(self.rows) + len(self.aborts)
-        if count == shown:
-            return shown
-        if live is not None:
+        if count != shown and live is not None:
             live.update(self.render())
-        else:  # aborts are printed in full when the experiment ends
+        elif count != shown:  # aborts are printed in full when the experiment ends
             for row in self.rows[self._printed:]:
-                console.print(
-                    f"{row.reference_name} trial {row.trial_index + 1}: eps {row.normalized_error:.4f}, "
-                    f"tip RMS {row.tip_rms_mm:.3f} mm, max {row.tip_max_mm:.3f} mm, "
-                    f"learner {row.compute_time:.2f} s ({_PHASE_NAMES.get(row.phase, '?')})",
-                    soft_wrap=True, highlight=False,
-                )
+                name, trial, eps, rms, peak, seconds, phase = _cells(row)
+                console.print(f"{name} trial {trial}: eps {eps}, tip RMS {rms} mm, max {peak} mm, "
+                              f"learner {seconds} s ({phase})", soft_wrap=True, highlight=False)
             self._printed = len(self.rows)
         return count
 
@@ -224,14 +219,16 @@ class ProgressTable:
         for column in ("reference", "trial", "eps", "tip RMS", "tip max", "learner", "phase"):
             table.add_column(column, justify="left" if column == "reference" else "right", no_wrap=True)
         for row in self.rows:
-            table.add_row(
-                row.reference_name, str(row.trial_index + 1), f"{row.normalized_error:.4f}",
-                f"{row.tip_rms_mm:.3f}", f"{row.tip_max_mm:.3f}", f"{row.compute_time:.2f}",
-                _PHASE_NAMES.get(row.phase, "?"),
-            )
+            table.add_row(*_cells(row))
         for msg in self.aborts:
             table.add_row(msg.reference_name, str(msg.trial_index + 1), "[red]ABORTED", "", "", "", "aborted")
         return table
+
+
+def _cells(row: LearningProgress) -> tuple[str, ...]:
+    return (row.reference_name, str(row.trial_index + 1), f"{row.normalized_error:.4f}",
+            f"{row.tip_rms_mm:.3f}", f"{row.tip_max_mm:.3f}", f"{row.compute_time:.2f}",
+            _PHASE_NAMES.get(row.phase, "?"))
 
 
 def run_experiment(settings: ExperimentSettings, console: Console | None = None) -> int:
@@ -354,20 +351,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def _run_from_arguments(arguments: argparse.Namespace) -> int:
     if arguments.trials < 1:
         raise SystemExit("aimole experiment: --trials must be at least 1")
-    settings = ExperimentSettings(
-        references=list(arguments.references),
-        trials=arguments.trials,
-        duration=arguments.duration,
-        timing=arguments.timing,
-        seed=arguments.seed,
-        mode=arguments.mode or "",
-    )
-    if arguments.output is not None:
-        settings.output = arguments.output
-    if arguments.params_file is not None:
-        if not arguments.params_file.is_file():
-            raise SystemExit(f"aimole experiment: no parameter file {arguments.params_file}")
-        settings.parameter_file = arguments.params_file.resolve()
+    if arguments.params_file is not None and not arguments.params_file.is_file():
+        raise SystemExit(f"aimole experiment: no parameter file {arguments.params_file}")
+    settings = ExperimentSettings(list(arguments.references), arguments.trials, arguments.duration,
+                                  arguments.timing, arguments.seed, arguments.mode or "")
+    settings.output = arguments.output or settings.output
+    settings.parameter_file = (arguments.params_file or settings.parameter_file).resolve()
     try:
         return run_experiment(settings)
     except ValueError as error:  # e.g. the run folder holds a bag already
