@@ -13,18 +13,10 @@ from typing import Any
 
 from aimole_ros import topics
 from aimole_ros.bag import Bag
-from aimole_ros.conversions import (
-    InputTrajectoryData,
-    LearnerConfig,
-    MessageError,
-    Reference,
-    TrialData,
-    input_trajectory_from_msg,
-    joint_state_names,
-    learner_config_from_msg,
-    reference_from_msg,
-    trial_result_from_msg,
-)
+from aimole_ros.conversions import (InputTrajectoryData, LearnerConfig, MessageError, Reference,
+                                    TrialData, input_trajectory_from_msg, joint_state_names,
+                                    learner_config_from_msg, reference_from_msg,
+                                    trial_result_from_msg)
 
 
 @dataclass

@@ -254,13 +254,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description=__doc__.split("\n\n")[0] + " Everything comes from the bag alone.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    add_arguments(parser)
-    parser.set_defaults(func=run)
-    return parser
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The arguments of ``aimole replay``."""
     parser.add_argument("bag", help="bag directory (metadata.yaml and its .mcap files)")
     parser.add_argument("--output", type=Path, default=None,
                         help="folder for summary.json, report.md and the plots "
@@ -279,13 +272,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SECONDS",
                         help="before playing, wait up to this long for a subscriber on every "
                              "topic")
+    parser.set_defaults(func=run)
+    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m aimole_ros.replay BAG [...]`` (same as ``aimole replay``)."""
-    parser = argparse.ArgumentParser(prog="aimole replay", description=__doc__.split("\n\n")[0])
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    from aimole_ros import cli
+
+    return cli.main(["replay", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from aimole_core.metrics import normalized_errors
+from matplotlib.figure import Figure
 from scara_task import ArmSpec, forward_kinematics, tip_distance_mm, tip_error_mm
 
 from aimole_ros.conversions import TrialData, joint_output_matrix
@@ -88,29 +89,11 @@ def _joint_names(experiment: RecordedExperiment) -> tuple[str, ...]:
 
 def summary_dict(metrics: list[ReferenceMetrics]) -> dict[str, Any]:
     """The ``summary.json`` content: per reference its error lists and learner mode."""
-    return {
-        m.name: {
-            "mode": m.mode,
-            "trial_indices": m.trial_indices,
-            "normalized_errors": m.normalized_errors,
-            "tip_rms_mm": m.tip_rms_mm,
-            "tip_max_mm": m.tip_max_mm,
-            "aborted_trials": m.aborted_trials,
-        }
-        for m in metrics
-    }
+    return {m.name: {key: value for key, value in asdict(m).items() if key != "name"}
+            for m in metrics}
 
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")  # headless: files only
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _finished(fig, title: str | None = None):
+def _finished(fig: Figure, title: str | None = None) -> Figure:
     """Title and tight layout: the last touch every figure gets."""
     if title:
         fig.suptitle(title)
@@ -121,19 +104,16 @@ def _finished(fig, title: str | None = None):
 def _final_trials(experiment: RecordedExperiment, metrics: list[ReferenceMetrics]):
     """(name, reference, final completed trial, its outputs) per reference with trials."""
     joint_names = _joint_names(experiment)
-    finals = []
-    for m in metrics:
-        record = experiment.references[m.name]
-        if record.completed_trials:
-            trial = record.completed_trials[-1]
-            finals.append((m.name, record.reference, trial, measured_outputs(trial, joint_names)))
-    return finals
+    records = [(m.name, experiment.references[m.name]) for m in metrics]
+    return [(name, record.reference, record.completed_trials[-1],
+             measured_outputs(record.completed_trials[-1], joint_names))
+            for name, record in records if record.completed_trials]
 
 
 def learning_curve_figure(metrics: list[ReferenceMetrics]):
     """Normalised error per completed trial, one line per reference, logarithmic axis."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig = Figure(figsize=(6.4, 4.2))
+    ax = fig.subplots()
     for m in metrics:
         ax.semilogy(np.arange(1, len(m.normalized_errors) + 1), m.normalized_errors, "o-",
                     label=f"{m.name} ({m.mode})")
@@ -146,12 +126,11 @@ def learning_curve_figure(metrics: list[ReferenceMetrics]):
 
 def joint_tracking_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetrics]):
     """Final trial against the reference: one row per reference, one column per joint."""
-    plt = _pyplot()
     joint_names = _joint_names(experiment)
     finals = _final_trials(experiment, metrics)
     rows = max(len(finals), 1)
-    fig, axes = plt.subplots(rows, len(joint_names), figsize=(4.2 * len(joint_names), 2.6 * rows),
-                             squeeze=False)
+    fig = Figure(figsize=(4.2 * len(joint_names), 2.6 * rows))
+    axes = fig.subplots(rows, len(joint_names), squeeze=False)
     for row, (name, reference, trial, y) in enumerate(finals):
         t = (np.arange(reference.num_samples) + 1) * reference.sample_time
         for col, joint in enumerate(joint_names):
@@ -166,10 +145,9 @@ def joint_tracking_figure(experiment: RecordedExperiment, metrics: list[Referenc
 def tip_path_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetrics],
                     arm: ArmSpec):
     """Needle-tip path of the final trial and of the reference in the task plane [mm]."""
-    plt = _pyplot()
     finals = _final_trials(experiment, metrics)
-    fig, axes = plt.subplots(1, max(len(finals), 1), figsize=(4.4 * max(len(finals), 1), 4.2),
-                             squeeze=False)
+    fig = Figure(figsize=(4.4 * max(len(finals), 1), 4.2))
+    axes = fig.subplots(1, max(len(finals), 1), squeeze=False)
     for col, (name, reference, trial, y) in enumerate(finals):
         ax = axes[0][col]
         ref_tip = 1e3 * forward_kinematics(reference.positions, arm)
@@ -185,8 +163,8 @@ def tip_path_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetri
 def tip_error_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetrics],
                      arm: ArmSpec):
     """Needle-tip error of the final trial over time [mm], one line per reference."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig = Figure(figsize=(6.4, 4.2))
+    ax = fig.subplots()
     for name, reference, trial, y in _final_trials(experiment, metrics):
         t = (np.arange(reference.num_samples) + 1) * reference.sample_time
         ax.plot(t, tip_distance_mm(reference.positions, y, arm),
@@ -200,7 +178,6 @@ def tip_error_figure(experiment: RecordedExperiment, metrics: list[ReferenceMetr
 def write_plots(experiment: RecordedExperiment, metrics: list[ReferenceMetrics],
                 out_dir: Path, arm: ArmSpec | None = None) -> list[Path]:
     """Write the four PNG plots (see the module docstring); return their paths."""
-    plt = _pyplot()
     arm = arm or ArmSpec()
     figures = (learning_curve_figure(metrics), joint_tracking_figure(experiment, metrics),
                tip_path_figure(experiment, metrics, arm),
@@ -208,7 +185,6 @@ def write_plots(experiment: RecordedExperiment, metrics: list[ReferenceMetrics],
     paths = [Path(out_dir) / name for name in PLOT_FILES]
     for fig, path in zip(figures, paths):
         fig.savefig(path, dpi=120)
-        plt.close(fig)
     return paths
 
 

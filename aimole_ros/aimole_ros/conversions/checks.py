@@ -7,7 +7,8 @@ import math
 from typing import Sequence
 
 import numpy as np
-from builtin_interfaces.msg import Duration
+from builtin_interfaces.msg import Duration, Time
+from std_msgs.msg import Header
 
 # Two time stamps closer than this are the same sample (Duration has nanosecond resolution).
 _TIME_TOLERANCE_S = 1e-6
@@ -104,23 +105,21 @@ def _to_float_array(values: np.ndarray) -> array.array:
     return flat
 
 
-def _matrix_from_flat(flat: Sequence[float], rows: int, columns: int, what: str) -> np.ndarray:
-    values = np.array(flat, dtype=np.float64)
-    if values.size != rows * columns:
-        raise MessageError(
-            f"{what} has {values.size} values, expected {rows} samples x {columns} channels "
-            f"= {rows * columns}"
-        )
-    return values.reshape(rows, columns)
-
-
 def _named_matrix(flat: Sequence[float], rows: int, sent: Sequence[str],
                   wanted: Sequence[str] | None, what: str) -> tuple[tuple[str, ...], np.ndarray]:
     """Decode a flat time-major ``float64[]`` with its channel names, in the ``wanted`` order."""
     names = _check_names(sent, f"{what} names")
-    values = _matrix_from_flat(flat, rows, len(names), what)
+    values = np.array(flat, dtype=np.float64)
+    if values.size != rows * len(names):
+        raise MessageError(f"{what} has {values.size} values, expected {rows} samples x "
+                           f"{len(names)} channels = {rows * len(names)}")
     wanted = names if wanted is None else list(wanted)
-    return tuple(wanted), reorder_columns(values, names, wanted, f"{what} names")
+    return tuple(wanted), reorder_columns(values.reshape(rows, len(names)), names, wanted,
+                                          f"{what} names")
+
+
+def _header(stamp: Time | None, frame_id: str = "") -> Header:
+    return Header(frame_id=frame_id) if stamp is None else Header(frame_id=frame_id, stamp=stamp)
 
 
 def _freeze(obj: object, **fields: object) -> None:

@@ -7,11 +7,10 @@ from typing import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from .checks import (_TIME_TOLERANCE_S, MessageError, _check_matrix, _check_names,
-                     _check_reference_name, _check_sample_time, _freeze, _to_float_array,
+                     _check_reference_name, _check_sample_time, _freeze, _header, _to_float_array,
                      duration_from_seconds, reorder_columns, seconds_from_duration)
 
 
@@ -56,9 +55,7 @@ class Reference:
 
 def reference_to_msg(reference: Reference, stamp: Time | None = None) -> JointTrajectory:
     """Encode a :class:`Reference` as a ``JointTrajectory`` (name in ``header.frame_id``)."""
-    header = Header(frame_id=reference.name) if stamp is None else Header(
-        frame_id=reference.name, stamp=stamp)
-    return JointTrajectory(header=header, joint_names=list(reference.joint_names), points=[
+    return JointTrajectory(header=_header(stamp, reference.name), joint_names=list(reference.joint_names), points=[
         JointTrajectoryPoint(positions=_to_float_array(row),
                              time_from_start=duration_from_seconds((n + 1) * reference.sample_time))
         for n, row in enumerate(reference.positions)])

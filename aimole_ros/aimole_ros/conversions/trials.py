@@ -8,10 +8,9 @@ from typing import Sequence
 import numpy as np
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from builtin_interfaces.msg import Time
-from std_msgs.msg import Header
 
 from .checks import (MessageError, _check_index, _check_matrix, _check_names,
-                     _check_reference_name, _check_sample_time, _freeze, _named_matrix,
+                     _check_reference_name, _check_sample_time, _freeze, _header, _named_matrix,
                      _to_float_array)
 
 #: ``LearningProgress.PHASE_*`` / ``InputTrajectory.phase`` for the learner's phase strings.
@@ -20,10 +19,6 @@ PHASE_CODES = {
     "learning": LearningProgress.PHASE_LEARNING,
     "done": LearningProgress.PHASE_DONE,
 }
-
-
-def _header(stamp: Time | None) -> Header:
-    return Header() if stamp is None else Header(stamp=stamp)
 
 
 @dataclass(frozen=True)
@@ -156,9 +151,8 @@ class TrialData:
     abort_reason: str = ""
 
     def __post_init__(self) -> None:
-        inputs, states = self.input_names, self.state_names
-        inputs, states = tuple(_check_names(inputs, "input names")), tuple(
-            _check_names(states, "state names"))
+        inputs = tuple(_check_names(self.input_names, "input names"))
+        states = tuple(_check_names(self.state_names, "state names"))
         u = _check_matrix(self.inputs, None, len(inputs), "trial input")
         if self.aborted and not self.abort_reason:
             raise MessageError("an aborted trial must state its abort reason")
