@@ -11,10 +11,8 @@ from aimole_ros import experiment, replay
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``aimole`` parser with one subcommand per tool (each sets ``func``)."""
-    parser = argparse.ArgumentParser(
-        prog="aimole",
-        description="AI-MOLE: autonomous iterative motion learning on a SCARA arm through ROS 2.",
-    )
+    parser = argparse.ArgumentParser(prog="aimole", description="AI-MOLE: autonomous iterative "
+                                     "motion learning on a SCARA arm through ROS 2.")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     experiment.add_parser(subparsers)
     replay.add_parser(subparsers)

@@ -146,13 +146,10 @@ class NodeProcesses:
         """Start ``python -m module arguments`` in its own session, logging to ``<name>.log``."""
         log = open(self.log_dir / f"{name}.log", "wb")
         self._logs[name] = log
-        self.processes[name] = subprocess.Popen(
-            [sys.executable, "-m", module, *arguments],
-            env=self._env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,  # Ctrl-C reaches us only; we stop the nodes in order
-        )
+        # A session of its own: Ctrl-C reaches us only, and we stop the nodes in order.
+        self.processes[name] = subprocess.Popen([sys.executable, "-m", module, *arguments],
+                                                env=self._env, stdout=log,
+                                                stderr=subprocess.STDOUT, start_new_session=True)
 
     def failed(self, finished_ok: Sequence[str] = ()) -> tuple[str, int] | None:
         """(name, exit code) of a process that has exited, unless it is in ``finished_ok``
@@ -259,9 +256,8 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
     previous_sigterm = signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
     watcher = rclpy.create_node("aimole_experiment", context=context)
-    progress_sub = watcher.create_subscription(
-        LearningProgress, topics.PROGRESS, progress.on_progress, topics.PROGRESS_QOS
-    )
+    progress_sub = watcher.create_subscription(LearningProgress, topics.PROGRESS,
+                                               progress.on_progress, topics.PROGRESS_QOS)
     watcher.create_subscription(TrialResult, topics.TRIAL_RESULT, progress.on_result, topics.RESULT_QOS)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(watcher)
@@ -323,11 +319,8 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Register the ``experiment`` subcommand on an ``aimole`` argument parser."""
     parser = subparsers.add_parser(
-        "experiment",
-        help="run the learning experiment through ROS 2 and write a run folder",
-        description=__doc__.split("\n\n")[1],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+        "experiment", help="run the learning experiment through ROS 2 and write a run folder",
+        description=__doc__.split("\n\n")[1], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--references", nargs="+", default=[], metavar="NAME",
                         help="reference motions to learn (default: all)")
     parser.add_argument("--trials", type=int, default=15, help="trials per reference, probes included")

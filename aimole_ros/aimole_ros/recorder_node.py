@@ -35,12 +35,8 @@ PARAMETERS = (
 
 def recording_qos(offered: QoSProfile) -> QoSProfile:
     """Subscription QoS that matches a publisher's offer and never overwrites a sample."""
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_ALL,
-        depth=offered.depth,
-        reliability=offered.reliability,
-        durability=offered.durability,
-    )
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=offered.depth,
+                      reliability=offered.reliability, durability=offered.durability)
 
 
 class RecorderNode(Node):
@@ -73,11 +69,8 @@ class RecorderNode(Node):
         """Write everything received and close the bag."""
         self.bag.close()
         # Printed, not logged: after a signal the context (and /rosout) is already shut down.
-        print(
-            f"[{NODE_NAME}] bag {self.bag.bag_dir} closed: "
-            f"{self.trials_recorded} trial results recorded",
-            file=sys.stderr,
-        )
+        print(f"[{NODE_NAME}] bag {self.bag.bag_dir} closed: {self.trials_recorded} trial "
+              "results recorded", file=sys.stderr)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -249,11 +249,9 @@ def run(arguments: argparse.Namespace) -> int:
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Register the ``replay`` subcommand on an ``aimole`` argument parser (sets ``func``)."""
     parser = subparsers.add_parser(
-        "replay",
-        help="rebuild the learning table and plots from a bag; verify or republish it",
+        "replay", help="rebuild the learning table and plots from a bag; verify or republish it",
         description=__doc__.split("\n\n")[0] + " Everything comes from the bag alone.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("bag", help="bag directory (metadata.yaml and its .mcap files)")
     parser.add_argument("--output", type=Path, default=None,
                         help="folder for summary.json, report.md and the plots "

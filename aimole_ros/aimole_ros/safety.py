@@ -65,10 +65,8 @@ class SafetyLimits:
         excess = np.abs(inputs) > self.torque_limits
         if np.any(excess):
             n, j = np.argwhere(excess)[0]
-            return (
-                f"input torque {inputs[n, j]:.3f} N m of {self.joint_names[j]} at sample {n} "
-                f"exceeds the limit {self.torque_limits[j]:.3f} N m"
-            )
+            return (f"input torque {inputs[n, j]:.3f} N m of {self.joint_names[j]} at sample {n} "
+                    f"exceeds the limit {self.torque_limits[j]:.3f} N m")
         return None
 
     def check_state(
@@ -98,18 +96,14 @@ class SafetyLimits:
         outside = (position < self.joint_lower) | (position > self.joint_upper)
         if np.any(outside):
             j = int(np.argmax(outside))
-            return (
-                f"{self.joint_names[j]} at {position[j]:.4f} rad left its range "
-                f"[{self.joint_lower[j]:.4f}, {self.joint_upper[j]:.4f}] at sample {sample}"
-            )
+            return (f"{self.joint_names[j]} at {position[j]:.4f} rad left its range "
+                    f"[{self.joint_lower[j]:.4f}, {self.joint_upper[j]:.4f}] at sample {sample}")
         if target is not None:
             error = np.abs(np.asarray(target) - position)
             if np.any(error > bounds):
                 j = int(np.argmax(error - bounds))
-                return (
-                    f"tracking error {error[j]:.4f} rad of {self.joint_names[j]} at sample {sample} "
-                    f"exceeds the bound {bounds[j]:.4f} rad"
-                )
+                return (f"tracking error {error[j]:.4f} rad of {self.joint_names[j]} at sample "
+                        f"{sample} exceeds the bound {bounds[j]:.4f} rad")
         return None
 
 

@@ -107,12 +107,10 @@ class TrialManagerNode(Node):
         self._command_pub = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
         self._reference_pub = self.create_publisher(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
         self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
-        self._state_sub = self.create_subscription(
-            JointState, topics.JOINT_STATES, self._on_joint_state, topics.STREAM_QOS
-        )
-        self._input_sub = self.create_subscription(
-            InputTrajectory, topics.INPUT_TRAJECTORY, self._on_input, topics.LATCHED_QOS
-        )
+        self._state_sub = self.create_subscription(JointState, topics.JOINT_STATES,
+                                                   self._on_joint_state, topics.STREAM_QOS)
+        self._input_sub = self.create_subscription(InputTrajectory, topics.INPUT_TRAJECTORY,
+                                                   self._on_input, topics.LATCHED_QOS)
         self.create_subscription(LearningProgress, topics.PROGRESS, self._on_progress, topics.PROGRESS_QOS)
         self._reset_client = self.create_client(Trigger, values["reset_service"])
         self._executor = SingleThreadedExecutor()
@@ -192,19 +190,16 @@ class TrialManagerNode(Node):
         if missing is not None:
             self.get_logger().error(f"no {missing} after {self._startup_timeout} s: not starting")
             return EXIT_NO_PEERS
-        self.get_logger().info(
-            f"starting {self._trials} trials x {[ref.name for ref in self._references]} ({self._timing})"
-        )
+        self.get_logger().info(f"starting {self._trials} trials x "
+                               f"{[ref.name for ref in self._references]} ({self._timing})")
         for reference in self._references:
             self._reference_pub.publish(reference_to_msg(reference, self.get_clock().now().to_msg()))
             for trial_index in range(self._trials):
                 try:
                     self._run_trial(reference, trial_index)
                 except TrialAborted as abort:
-                    self.get_logger().error(
-                        f"{reference.name} trial {trial_index} ABORTED: {abort}; zero torque "
-                        "commanded, experiment stopped"
-                    )
+                    self.get_logger().error(f"{reference.name} trial {trial_index} ABORTED: "
+                                            f"{abort}; zero torque commanded, experiment stopped")
                     return EXIT_ABORTED
             # The learner reports the last trial too; waiting for it lets the recorder get it.
             if not self._spin_until(
@@ -273,11 +268,9 @@ class TrialManagerNode(Node):
         except (TrialAborted, KeyboardInterrupt) as abort:
             self.command_zero()
             cause = "interrupted (SIGINT/SIGTERM)" if isinstance(abort, KeyboardInterrupt) else str(abort)
-            reason = (
-                f"{cause}; applied {len(applied)} of {count} input samples and measured "
-                f"{len(measured)} of {count + 1} states, the rest padded with zero torque and the "
-                "last finite state"
-            )
+            reason = (f"{cause}; applied {len(applied)} of {count} input samples and measured "
+                      f"{len(measured)} of {count + 1} states, the rest padded with zero torque "
+                      "and the last finite state")
             self._publish_result(reference, trial_index, applied, measured, reason)
             if isinstance(abort, KeyboardInterrupt):
                 raise
@@ -317,17 +310,12 @@ class TrialManagerNode(Node):
             self._raise_if_unsafe(n + 1, state, reference.positions[n])
 
     def _publish_result(self, reference: Reference, trial_index: int, applied: list, measured: list, reason: str) -> None:
-        count = reference.num_samples
-        width = len(self._state_names)
-        if reason:
-            inputs = padded_inputs(applied, count, len(self._joint_names))
-            states = padded_states(measured, count, width)
-        else:
-            inputs, states = np.array(applied), np.array(measured)
-        trial = TrialData(
-            trial_index, reference.name, reference.sample_time, self._joint_names, inputs,
-            self._state_names, states, aborted=bool(reason), abort_reason=reason,
-        )
+        # A completed trial is complete and finite: padding changes only an aborted one.
+        inputs = padded_inputs(applied, reference.num_samples, len(self._joint_names))
+        states = padded_states(measured, reference.num_samples, len(self._state_names))
+        trial = TrialData(trial_index, reference.name, reference.sample_time, self._joint_names,
+                          inputs, self._state_names, states, aborted=bool(reason),
+                          abort_reason=reason)
         self._result_pub.publish(trial_result_to_msg(trial, self.get_clock().now().to_msg()))
 
 

@@ -88,18 +88,15 @@ def reference_from_msg(msg: JointTrajectory, joint_names: Sequence[str] | None =
     rows = []
     for n, point in enumerate(msg.points):
         if len(point.positions) != len(sent_names):
-            raise MessageError(
-                f"reference {name!r} point {n} has {len(point.positions)} positions "
-                f"for {len(sent_names)} joints"
-            )
+            raise MessageError(f"reference {name!r} point {n} has {len(point.positions)} "
+                               f"positions for {len(sent_names)} joints")
         rows.append(np.asarray(point.positions, dtype=np.float64))
     sample_time = _check_sample_time(seconds_from_duration(msg.points[0].time_from_start))
     times = np.array([seconds_from_duration(point.time_from_start) for point in msg.points])
     expected = sample_time * np.arange(1, len(msg.points) + 1)
     if np.max(np.abs(times - expected)) > _TIME_TOLERANCE_S:
-        raise MessageError(
-            f"reference {name!r} points are not evenly spaced at (n + 1) * {sample_time} s"
-        )
+        raise MessageError(f"reference {name!r} points are not evenly spaced at (n + 1) * "
+                           f"{sample_time} s")
     positions = np.vstack(rows)
     wanted = sent_names if joint_names is None else list(joint_names)
     positions = reorder_columns(positions, sent_names, wanted, f"reference {name!r} joint names")

@@ -34,10 +34,8 @@ def joint_state_sample(msg: JointState, joint_names: Sequence[str]) -> np.ndarra
     """
     names = _check_names(msg.name, "joint state names")
     if len(msg.position) != len(names) or len(msg.velocity) != len(names):
-        raise MessageError(
-            f"joint state has {len(names)} names but {len(msg.position)} positions and "
-            f"{len(msg.velocity)} velocities"
-        )
+        raise MessageError(f"joint state has {len(names)} names but {len(msg.position)} "
+                           f"positions and {len(msg.velocity)} velocities")
     missing = [joint for joint in joint_names if joint not in names]
     if missing:
         raise MessageError(f"joint state {names} lacks joints {missing}")
