@@ -39,9 +39,6 @@ from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
 DEFAULT_TOLERANCE = 1e-9
 
 
-# -- verification -----------------------------------------------------------------------------
-
-
 @dataclass
 class ReferenceVerification:
     """Outcome of re-running the learner on one reference."""
@@ -116,9 +113,6 @@ def verify_experiment(experiment: RecordedExperiment,
             for record in experiment.references.values()]
 
 
-# -- playback ---------------------------------------------------------------------------------
-
-
 def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
                 wait_for_subscribers: float = 0.0) -> int:
     """Republish every message of ``bag`` at its recorded pace (``rate`` x); return the count.
@@ -170,9 +164,6 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-
-
-# -- command line -----------------------------------------------------------------------------
 
 
 def learning_table(experiment: RecordedExperiment, metrics):

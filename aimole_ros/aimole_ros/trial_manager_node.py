@@ -116,7 +116,6 @@ class TrialManagerNode(Node):
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self)
 
-    # ---------------------------------------------------------------- subscriptions
     def _on_joint_state(self, msg: JointState) -> None:
         try:
             state = joint_state_sample(msg, self._joint_names)
@@ -138,7 +137,6 @@ class TrialManagerNode(Node):
     def _on_progress(self, msg: LearningProgress) -> None:
         self._progress.add((msg.reference_name, int(msg.trial_index)))
 
-    # ---------------------------------------------------------------- helpers
     def _spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Process callbacks until ``done()`` or ``timeout`` seconds; return ``done()``."""
         deadline = time.monotonic() + timeout
@@ -183,7 +181,6 @@ class TrialManagerNode(Node):
                 return False
         return True
 
-    # ---------------------------------------------------------------- experiment
     def run(self) -> int:
         """Run every trial of every reference; return the exit code (``EXIT_*``)."""
         missing = self._wait_for_peers()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from std_msgs.msg import String
@@ -53,9 +53,7 @@ class LearnerConfig:
 
 def learner_config_to_msg(config: LearnerConfig) -> String:
     """Encode a :class:`LearnerConfig` as JSON in a ``std_msgs/String``."""
-    limits = None if config.input_limits is None else list(map(list, config.input_limits))
-    return String(data=json.dumps({"mode": config.mode, "seed": config.seed,
-                                   "input_limits": limits, "input_names": list(config.input_names)}))
+    return String(data=json.dumps(asdict(config)))  # tuples become JSON lists
 
 
 def learner_config_from_msg(msg: String) -> LearnerConfig:
