@@ -191,9 +191,6 @@ class ProgressTable:
         self.aborts: list[TrialResult] = []
         self._printed = 0  # rows printed as lines (when not on a terminal)
 
-    def on_progress(self, msg: LearningProgress) -> None:
-        self.rows.append(msg)
-
     def on_result(self, msg: TrialResult) -> None:
         if msg.aborted:
             self.aborts.append(msg)
@@ -257,7 +254,7 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     previous_sigterm = signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
     watcher = rclpy.create_node("aimole_experiment", context=context)
     progress_sub = watcher.create_subscription(LearningProgress, topics.PROGRESS,
-                                               progress.on_progress, topics.PROGRESS_QOS)
+                                               progress.rows.append, topics.PROGRESS_QOS)
     watcher.create_subscription(TrialResult, topics.TRIAL_RESULT, progress.on_result, topics.RESULT_QOS)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(watcher)

@@ -36,7 +36,7 @@ from aimole_ros.conversions import (PHASE_CODES, InputTrajectoryData, LearnerCon
                                     learner_config_to_msg, reference_from_msg,
                                     trial_result_from_msg)
 from aimole_ros.node_main import run_node
-from aimole_ros.parameters import Param, declare_parameters, optional_array
+from aimole_ros.parameters import Param, declare_parameters
 
 NODE_NAME = "learner"
 PARAMETERS = (
@@ -44,9 +44,10 @@ PARAMETERS = (
           kind=Parameter.Type.STRING_ARRAY),
     Param("mode", "", "AIMOLE mode; empty for the library default"),
     Param("seed", 0, "AIMOLE seed", 0),
-    optional_array("torque_limits", "symmetric limit per joint [N m]; unset for none"),
-    optional_array("link_lengths", "link lengths [m] for the needle-tip error; unset: the "
-                   "task's arm"),
+    Param("torque_limits", None, "symmetric limit per joint [N m]; unset for none",
+          kind=Parameter.Type.DOUBLE_ARRAY),
+    Param("link_lengths", None, "link lengths [m] for the needle-tip error; unset: the task's "
+          "arm", kind=Parameter.Type.DOUBLE_ARRAY),
     Param("trials_per_reference", 0, "observed trials after which a reference is done (no "
           "further input); 0 for no limit", 0),
 )

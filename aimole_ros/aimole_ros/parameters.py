@@ -85,8 +85,3 @@ def declare_parameters(node: Node, params: Sequence[Param]) -> dict[str, Any]:
             values[param.name] = []
     return values
 
-
-def optional_array(name: str, description: str, kind: Parameter.Type = Parameter.Type.DOUBLE_ARRAY
-                   ) -> Param:
-    """An array parameter that may stay unset: "use the built-in choice" (``[]``)."""
-    return Param(name, None, description, kind=kind)
