@@ -146,9 +146,7 @@ class LearnerNode(Node):
                 raise MessageError(f"{reference.name!r} differs from the reference being learned "
                                    "under that name (a new motion needs a new name)")
             return  # re-delivered
-        self._learner = AIMOLE(reference.positions, self._output_matrix, reference.sample_time,
-                               input_limits=self._config.limits_array(), mode=self._config.mode,
-                               seed=self._config.seed)
+        self._learner = self._config.learner(reference.positions, reference.sample_time)
         self._reference = reference
         self.get_logger().info(f"new reference {reference.name!r}: {reference.num_samples} "
                                f"samples at {reference.sample_time} s, mode {self._learner.mode}")

@@ -56,18 +56,12 @@ class ReferenceVerification:
 def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
                      tolerance: float) -> ReferenceVerification:
     """Re-run ``AIMOLE`` on one reference's recorded trials; compare its inputs with the bag's."""
-    from aimole_core import AIMOLE
-
-    from aimole_ros.conversions import joint_output_matrix
-
     result = ReferenceVerification(record.name)
     if record.reference is None or experiment.config is None:
         result.problems.append("reference or learner configuration not recorded")
         return result
-    config, reference = experiment.config, record.reference
-    learner = AIMOLE(reference.positions, joint_output_matrix(config.input_names),
-                     reference.sample_time, input_limits=config.limits_array(),
-                     mode=config.mode, seed=config.seed)
+    reference = record.reference
+    learner = experiment.config.learner(reference.positions, reference.sample_time)
     proposed = {0: (learner.next_input(), learner.mode)}
     last_recorded = max((data.trial_index for data in record.inputs), default=0)
     for trial in record.trials:

@@ -7,9 +7,10 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from aimole_core import AIMOLE
 from std_msgs.msg import String
 
-from .checks import MessageError, _check_names
+from .checks import MessageError, _check_names, joint_output_matrix
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,11 @@ class LearnerConfig:
         if self.input_limits is None:
             return None
         return np.array(self.input_limits[0]), np.array(self.input_limits[1])
+
+    def learner(self, reference: np.ndarray, sample_time: float) -> AIMOLE:
+        """A fresh ``AIMOLE`` for joint-space ``reference`` (the node's and the offline re-run's)."""
+        return AIMOLE(reference, joint_output_matrix(self.input_names), sample_time,
+                      input_limits=self.limits_array(), mode=self.mode, seed=self.seed)
 
 
 def learner_config_to_msg(config: LearnerConfig) -> String:
