@@ -44,6 +44,7 @@ from rich.table import Table
 
 from aimole_ros import topics
 from aimole_ros.conversions import PHASE_CODES
+from aimole_ros.node_main import raise_keyboard_interrupt
 
 #: The processes of an experiment, in start order: (name, module run with ``python -m``).
 NODES: tuple[tuple[str, str], ...] = (
@@ -145,13 +146,10 @@ class NodeProcesses:
         """Start ``python -m module arguments`` in its own session, logging to ``<name>.log``."""
         log = open(self.log_dir / f"{name}.log", "wb")
         self._logs[name] = log
-        self.processes[name] = subprocess.Popen(
-            [sys.executable, "-m", module, *arguments],
-            env=self._env,
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,  # Ctrl-C reaches us only; we stop the nodes in order
-        )
+        # A session of its own: Ctrl-C reaches us only, and we stop the nodes in order.
+        self.processes[name] = subprocess.Popen([sys.executable, "-m", module, *arguments],
+                                                env=self._env, stdout=log,
+                                                stderr=subprocess.STDOUT, start_new_session=True)
 
     def failed(self, finished_ok: Sequence[str] = ()) -> tuple[str, int] | None:
         """(name, exit code) of a process that has exited, unless it is in ``finished_ok``
@@ -193,9 +191,6 @@ class ProgressTable:
         self.aborts: list[TrialResult] = []
         self._printed = 0  # rows printed as lines (when not on a terminal)
 
-    def on_progress(self, msg: LearningProgress) -> None:
-        self.rows.append(msg)
-
     def on_result(self, msg: TrialResult) -> None:
         if msg.aborted:
             self.aborts.append(msg)
@@ -203,18 +198,13 @@ class ProgressTable:
     def show_new(self, shown: int, live: Live | None, console: Console) -> int:
         """Show what arrived after the first ``shown`` entries; return the new count."""
         count = len(self.rows) + len(self.aborts)
-        if count == shown:
-            return shown
-        if live is not None:
+        if count != shown and live is not None:
             live.update(self.render())
-        else:  # aborts are printed in full when the experiment ends
+        elif count != shown:  # aborts are printed in full when the experiment ends
             for row in self.rows[self._printed:]:
-                console.print(
-                    f"{row.reference_name} trial {row.trial_index + 1}: eps {row.normalized_error:.4f}, "
-                    f"tip RMS {row.tip_rms_mm:.3f} mm, max {row.tip_max_mm:.3f} mm, "
-                    f"learner {row.compute_time:.2f} s ({_PHASE_NAMES.get(row.phase, '?')})",
-                    soft_wrap=True, highlight=False,
-                )
+                name, trial, eps, rms, peak, seconds, phase = _cells(row)
+                console.print(f"{name} trial {trial}: eps {eps}, tip RMS {rms} mm, max {peak} mm, "
+                              f"learner {seconds} s ({phase})", soft_wrap=True, highlight=False)
             self._printed = len(self.rows)
         return count
 
@@ -223,18 +213,16 @@ class ProgressTable:
         for column in ("reference", "trial", "eps", "tip RMS", "tip max", "learner", "phase"):
             table.add_column(column, justify="left" if column == "reference" else "right", no_wrap=True)
         for row in self.rows:
-            table.add_row(
-                row.reference_name, str(row.trial_index + 1), f"{row.normalized_error:.4f}",
-                f"{row.tip_rms_mm:.3f}", f"{row.tip_max_mm:.3f}", f"{row.compute_time:.2f}",
-                _PHASE_NAMES.get(row.phase, "?"),
-            )
+            table.add_row(*_cells(row))
         for msg in self.aborts:
             table.add_row(msg.reference_name, str(msg.trial_index + 1), "[red]ABORTED", "", "", "", "aborted")
         return table
 
 
-def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
+def _cells(row: LearningProgress) -> tuple[str, ...]:
+    return (row.reference_name, str(row.trial_index + 1), f"{row.normalized_error:.4f}",
+            f"{row.tip_rms_mm:.3f}", f"{row.tip_max_mm:.3f}", f"{row.compute_time:.2f}",
+            _PHASE_NAMES.get(row.phase, "?"))
 
 
 def run_experiment(settings: ExperimentSettings, console: Console | None = None) -> int:
@@ -263,11 +251,10 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     # Our own handlers: Ctrl-C and SIGTERM must reach the cleanup below, which stops the nodes
     # (they run in their own sessions, so nobody else would).
     rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
-    previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    previous_sigterm = signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
     watcher = rclpy.create_node("aimole_experiment", context=context)
-    progress_sub = watcher.create_subscription(
-        LearningProgress, topics.PROGRESS, progress.on_progress, topics.PROGRESS_QOS
-    )
+    progress_sub = watcher.create_subscription(LearningProgress, topics.PROGRESS,
+                                               progress.rows.append, topics.PROGRESS_QOS)
     watcher.create_subscription(TrialResult, topics.TRIAL_RESULT, progress.on_result, topics.RESULT_QOS)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(watcher)
@@ -329,11 +316,8 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Register the ``experiment`` subcommand on an ``aimole`` argument parser."""
     parser = subparsers.add_parser(
-        "experiment",
-        help="run the learning experiment through ROS 2 and write a run folder",
-        description=__doc__.split("\n\n")[1],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+        "experiment", help="run the learning experiment through ROS 2 and write a run folder",
+        description=__doc__.split("\n\n")[1], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--references", nargs="+", default=[], metavar="NAME",
                         help="reference motions to learn (default: all)")
     parser.add_argument("--trials", type=int, default=15, help="trials per reference, probes included")
@@ -357,20 +341,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def _run_from_arguments(arguments: argparse.Namespace) -> int:
     if arguments.trials < 1:
         raise SystemExit("aimole experiment: --trials must be at least 1")
-    settings = ExperimentSettings(
-        references=list(arguments.references),
-        trials=arguments.trials,
-        duration=arguments.duration,
-        timing=arguments.timing,
-        seed=arguments.seed,
-        mode=arguments.mode or "",
-    )
-    if arguments.output is not None:
-        settings.output = arguments.output
-    if arguments.params_file is not None:
-        if not arguments.params_file.is_file():
-            raise SystemExit(f"aimole experiment: no parameter file {arguments.params_file}")
-        settings.parameter_file = arguments.params_file.resolve()
+    if arguments.params_file is not None and not arguments.params_file.is_file():
+        raise SystemExit(f"aimole experiment: no parameter file {arguments.params_file}")
+    settings = ExperimentSettings(list(arguments.references), arguments.trials, arguments.duration,
+                                  arguments.timing, arguments.seed, arguments.mode or "")
+    settings.output = arguments.output or settings.output
+    settings.parameter_file = (arguments.params_file or settings.parameter_file).resolve()
     try:
         return run_experiment(settings)
     except ValueError as error:  # e.g. the run folder holds a bag already

@@ -36,7 +36,7 @@ from aimole_ros.conversions import (PHASE_CODES, InputTrajectoryData, LearnerCon
                                     learner_config_to_msg, reference_from_msg,
                                     trial_result_from_msg)
 from aimole_ros.node_main import run_node
-from aimole_ros.parameters import Param, declare_parameters, optional_array
+from aimole_ros.parameters import Param, declare_parameters
 
 NODE_NAME = "learner"
 PARAMETERS = (
@@ -44,9 +44,10 @@ PARAMETERS = (
           kind=Parameter.Type.STRING_ARRAY),
     Param("mode", "", "AIMOLE mode; empty for the library default"),
     Param("seed", 0, "AIMOLE seed", 0),
-    optional_array("torque_limits", "symmetric limit per joint [N m]; unset for none"),
-    optional_array("link_lengths", "link lengths [m] for the needle-tip error; unset: the "
-                   "task's arm"),
+    Param("torque_limits", None, "symmetric limit per joint [N m]; unset for none",
+          kind=Parameter.Type.DOUBLE_ARRAY),
+    Param("link_lengths", None, "link lengths [m] for the needle-tip error; unset: the task's "
+          "arm", kind=Parameter.Type.DOUBLE_ARRAY),
     Param("trials_per_reference", 0, "observed trials after which a reference is done (no "
           "further input); 0 for no limit", 0),
 )
@@ -92,9 +93,7 @@ def check_trial(trial: TrialData, reference: Reference | None, expected_index: i
     if trial.trial_index != expected_index:
         raise MessageError(f"trial index {trial.trial_index} out of sequence, expected "
                            f"{expected_index}")
-    if trial.num_samples != reference.num_samples or trial.sample_time != reference.sample_time:
-        raise MessageError(f"result has {trial.num_samples} samples at {trial.sample_time} s, "
-                           f"reference {reference.num_samples} at {reference.sample_time} s")
+    reference.check_sampling(trial, "result")
 
 
 class LearnerNode(Node):
@@ -147,9 +146,7 @@ class LearnerNode(Node):
                 raise MessageError(f"{reference.name!r} differs from the reference being learned "
                                    "under that name (a new motion needs a new name)")
             return  # re-delivered
-        self._learner = AIMOLE(reference.positions, self._output_matrix, reference.sample_time,
-                               input_limits=self._config.limits_array(), mode=self._config.mode,
-                               seed=self._config.seed)
+        self._learner = self._config.learner(reference.positions, reference.sample_time)
         self._reference = reference
         self.get_logger().info(f"new reference {reference.name!r}: {reference.num_samples} "
                                f"samples at {reference.sample_time} s, mode {self._learner.mode}")

@@ -39,9 +39,6 @@ from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
 DEFAULT_TOLERANCE = 1e-9
 
 
-# -- verification -----------------------------------------------------------------------------
-
-
 @dataclass
 class ReferenceVerification:
     """Outcome of re-running the learner on one reference."""
@@ -59,18 +56,12 @@ class ReferenceVerification:
 def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
                      tolerance: float) -> ReferenceVerification:
     """Re-run ``AIMOLE`` on one reference's recorded trials; compare its inputs with the bag's."""
-    from aimole_core import AIMOLE
-
-    from aimole_ros.conversions import joint_output_matrix
-
     result = ReferenceVerification(record.name)
     if record.reference is None or experiment.config is None:
         result.problems.append("reference or learner configuration not recorded")
         return result
-    config, reference = experiment.config, record.reference
-    learner = AIMOLE(reference.positions, joint_output_matrix(config.input_names),
-                     reference.sample_time, input_limits=config.limits_array(),
-                     mode=config.mode, seed=config.seed)
+    reference = record.reference
+    learner = experiment.config.learner(reference.positions, reference.sample_time)
     proposed = {0: (learner.next_input(), learner.mode)}
     last_recorded = max((data.trial_index for data in record.inputs), default=0)
     for trial in record.trials:
@@ -114,9 +105,6 @@ def verify_experiment(experiment: RecordedExperiment,
         raise ValueError(f"tolerance must be non-negative, got {tolerance}")
     return [verify_reference(record, experiment, tolerance)
             for record in experiment.references.values()]
-
-
-# -- playback ---------------------------------------------------------------------------------
 
 
 def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
@@ -170,9 +158,6 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-
-
-# -- command line -----------------------------------------------------------------------------
 
 
 def learning_table(experiment: RecordedExperiment, metrics):
@@ -249,18 +234,9 @@ def run(arguments: argparse.Namespace) -> int:
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Register the ``replay`` subcommand on an ``aimole`` argument parser (sets ``func``)."""
     parser = subparsers.add_parser(
-        "replay",
-        help="rebuild the learning table and plots from a bag; verify or republish it",
+        "replay", help="rebuild the learning table and plots from a bag; verify or republish it",
         description=__doc__.split("\n\n")[0] + " Everything comes from the bag alone.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
-    add_arguments(parser)
-    parser.set_defaults(func=run)
-    return parser
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The arguments of ``aimole replay``."""
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("bag", help="bag directory (metadata.yaml and its .mcap files)")
     parser.add_argument("--output", type=Path, default=None,
                         help="folder for summary.json, report.md and the plots "
@@ -279,13 +255,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="SECONDS",
                         help="before playing, wait up to this long for a subscriber on every "
                              "topic")
+    parser.set_defaults(func=run)
+    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m aimole_ros.replay BAG [...]`` (same as ``aimole replay``)."""
-    parser = argparse.ArgumentParser(prog="aimole replay", description=__doc__.split("\n\n")[0])
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
+    from aimole_ros import cli
+
+    return cli.main(["replay", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

@@ -40,27 +40,19 @@ import numpy as np
 import rclpy
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.signals import SignalHandlerOptions
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from aimole_ros import topics
-from aimole_ros.conversions import (
-    InputTrajectoryData,
-    MessageError,
-    Reference,
-    TrialData,
-    effort_command_msg,
-    input_trajectory_from_msg,
-    joint_state_names,
-    joint_state_sample,
-    reference_to_msg,
-    trial_result_to_msg,
-)
-from aimole_ros.node_main import node_arguments
+from aimole_ros.conversions import (InputTrajectoryData, MessageError, Reference, TrialData,
+                                    effort_command_msg, input_trajectory_from_msg,
+                                    joint_state_names, joint_state_sample, reference_to_msg,
+                                    trial_result_to_msg)
+from aimole_ros.node_main import node_arguments, raise_keyboard_interrupt
 from aimole_ros.parameters import declare_parameters
 from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
@@ -76,6 +68,7 @@ EXIT_BAD_PARAMETERS = 3
 # How long the learner may be absent from the graph before it counts as gone [s]: a short
 # gap is discovery noise, a longer one a dead process.
 _LEARNER_GONE_GRACE_S = 2.0
+
 
 class TrialAborted(Exception):
     """A trial ended for safety; the message is the reason."""
@@ -114,18 +107,15 @@ class TrialManagerNode(Node):
         self._command_pub = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
         self._reference_pub = self.create_publisher(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
         self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
-        self._state_sub = self.create_subscription(
-            JointState, topics.JOINT_STATES, self._on_joint_state, topics.STREAM_QOS
-        )
-        self._input_sub = self.create_subscription(
-            InputTrajectory, topics.INPUT_TRAJECTORY, self._on_input, topics.LATCHED_QOS
-        )
+        self._state_sub = self.create_subscription(JointState, topics.JOINT_STATES,
+                                                   self._on_joint_state, topics.STREAM_QOS)
+        self._input_sub = self.create_subscription(InputTrajectory, topics.INPUT_TRAJECTORY,
+                                                   self._on_input, topics.LATCHED_QOS)
         self.create_subscription(LearningProgress, topics.PROGRESS, self._on_progress, topics.PROGRESS_QOS)
         self._reset_client = self.create_client(Trigger, values["reset_service"])
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self)
 
-    # ---------------------------------------------------------------- subscriptions
     def _on_joint_state(self, msg: JointState) -> None:
         try:
             state = joint_state_sample(msg, self._joint_names)
@@ -147,7 +137,6 @@ class TrialManagerNode(Node):
     def _on_progress(self, msg: LearningProgress) -> None:
         self._progress.add((msg.reference_name, int(msg.trial_index)))
 
-    # ---------------------------------------------------------------- helpers
     def _spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Process callbacks until ``done()`` or ``timeout`` seconds; return ``done()``."""
         deadline = time.monotonic() + timeout
@@ -192,26 +181,22 @@ class TrialManagerNode(Node):
                 return False
         return True
 
-    # ---------------------------------------------------------------- experiment
     def run(self) -> int:
         """Run every trial of every reference; return the exit code (``EXIT_*``)."""
         missing = self._wait_for_peers()
         if missing is not None:
             self.get_logger().error(f"no {missing} after {self._startup_timeout} s: not starting")
             return EXIT_NO_PEERS
-        self.get_logger().info(
-            f"starting {self._trials} trials x {[ref.name for ref in self._references]} ({self._timing})"
-        )
+        self.get_logger().info(f"starting {self._trials} trials x "
+                               f"{[ref.name for ref in self._references]} ({self._timing})")
         for reference in self._references:
             self._reference_pub.publish(reference_to_msg(reference, self.get_clock().now().to_msg()))
             for trial_index in range(self._trials):
                 try:
                     self._run_trial(reference, trial_index)
                 except TrialAborted as abort:
-                    self.get_logger().error(
-                        f"{reference.name} trial {trial_index} ABORTED: {abort}; zero torque "
-                        "commanded, experiment stopped"
-                    )
+                    self.get_logger().error(f"{reference.name} trial {trial_index} ABORTED: "
+                                            f"{abort}; zero torque commanded, experiment stopped")
                     return EXIT_ABORTED
             # The learner reports the last trial too; waiting for it lets the recorder get it.
             if not self._spin_until(
@@ -276,16 +261,13 @@ class TrialManagerNode(Node):
             measured.append(initial)
             self._raise_if_unsafe(0, initial)
             self._bounds = self._limits.tracking_bounds(reference.positions, initial[: len(self._joint_names)])
-            stream = self._stream_lockstep if self._timing == "lockstep" else self._stream_realtime
-            stream(reference, inputs, applied, measured)
+            self._stream(reference, inputs, applied, measured)
         except (TrialAborted, KeyboardInterrupt) as abort:
             self.command_zero()
             cause = "interrupted (SIGINT/SIGTERM)" if isinstance(abort, KeyboardInterrupt) else str(abort)
-            reason = (
-                f"{cause}; applied {len(applied)} of {count} input samples and measured "
-                f"{len(measured)} of {count + 1} states, the rest padded with zero torque and the "
-                "last finite state"
-            )
+            reason = (f"{cause}; applied {len(applied)} of {count} input samples and measured "
+                      f"{len(measured)} of {count + 1} states, the rest padded with zero torque "
+                      "and the last finite state")
             self._publish_result(reference, trial_index, applied, measured, reason)
             if isinstance(abort, KeyboardInterrupt):
                 raise
@@ -299,52 +281,39 @@ class TrialManagerNode(Node):
         if reason is not None:
             raise TrialAborted(reason)
 
-    def _stream_lockstep(self, reference: Reference, inputs: np.ndarray, applied: list, measured: list) -> None:
+    def _stream(self, reference: Reference, inputs: np.ndarray, applied: list, measured: list) -> None:
+        """Lockstep: wait for the state answering each command; realtime: sample at each tick."""
+        start = time.monotonic()
+        last_count, last_time = len(self._received_states), start
         for n, torque in enumerate(inputs):
             before = len(self._received_states)
             self._command_pub.publish(effort_command_msg(torque))
             applied.append(torque)
-            if not self._spin_until(lambda: len(self._received_states) > before, self._robot_timeout):
-                raise TrialAborted(f"robot silent: no joint state for {self._robot_timeout} s at sample {n + 1}")
-            state = self._received_states[before]
-            measured.append(state)
-            self._raise_if_unsafe(n + 1, state, reference.positions[n])
-
-    def _stream_realtime(self, reference: Reference, inputs: np.ndarray, applied: list, measured: list) -> None:
-        start = time.monotonic()
-        last_count, last_time = len(self._received_states), start
-        for n, torque in enumerate(inputs):
-            self._command_pub.publish(effort_command_msg(torque))
-            applied.append(torque)
-            tick = start + (n + 1) * self._sample_time
-            while (now := time.monotonic()) < tick:  # wake at the tick, not a poll period later
-                self._executor.spin_once(timeout_sec=tick - now)
-            if len(self._received_states) > last_count:
-                last_count, last_time = len(self._received_states), now
-            elif now - last_time > self._robot_timeout:
-                raise TrialAborted(f"robot silent: no joint state for {self._robot_timeout} s at sample {n + 1}")
-            state = self._received_states[-1]
+            silent = f"robot silent: no joint state for {self._robot_timeout} s at sample {n + 1}"
+            if self._timing == "lockstep":
+                if not self._spin_until(lambda: len(self._received_states) > before, self._robot_timeout):
+                    raise TrialAborted(silent)
+                state = self._received_states[before]
+            else:
+                tick = start + (n + 1) * self._sample_time
+                while (now := time.monotonic()) < tick:  # wake at the tick, not a poll period later
+                    self._executor.spin_once(timeout_sec=tick - now)
+                if len(self._received_states) > last_count:
+                    last_count, last_time = len(self._received_states), now
+                elif now - last_time > self._robot_timeout:
+                    raise TrialAborted(silent)
+                state = self._received_states[-1]
             measured.append(state)
             self._raise_if_unsafe(n + 1, state, reference.positions[n])
 
     def _publish_result(self, reference: Reference, trial_index: int, applied: list, measured: list, reason: str) -> None:
-        count = reference.num_samples
-        width = len(self._state_names)
-        if reason:
-            inputs = padded_inputs(applied, count, len(self._joint_names))
-            states = padded_states(measured, count, width)
-        else:
-            inputs, states = np.array(applied), np.array(measured)
-        trial = TrialData(
-            trial_index, reference.name, reference.sample_time, self._joint_names, inputs,
-            self._state_names, states, aborted=bool(reason), abort_reason=reason,
-        )
+        # A completed trial is complete and finite: padding changes only an aborted one.
+        inputs = padded_inputs(applied, reference.num_samples, len(self._joint_names))
+        states = padded_states(measured, reference.num_samples, len(self._state_names))
+        trial = TrialData(trial_index, reference.name, reference.sample_time, self._joint_names,
+                          inputs, self._state_names, states, aborted=bool(reason),
+                          abort_reason=reason)
         self._result_pub.publish(trial_result_to_msg(trial, self.get_clock().now().to_msg()))
-
-
-def _interrupt(signum: int, frame: object) -> None:
-    """SIGTERM handler: stop like Ctrl-C, so the running trial is aborted with zero torque."""
-    raise KeyboardInterrupt
 
 
 def main(args: list[str] | None = None) -> None:
@@ -355,7 +324,7 @@ def main(args: list[str] | None = None) -> None:
     """
     rclpy.init(args=node_arguments(NODE_NAME, __doc__, args, PARAMETERS),
                signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
     code = EXIT_ABORTED
     node = None
     try:

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
+from aimole_core import AIMOLE
 from std_msgs.msg import String
 
-from .checks import MessageError, _check_names
+from .checks import MessageError, _check_names, joint_output_matrix
 
 
 @dataclass(frozen=True)
@@ -50,12 +51,15 @@ class LearnerConfig:
             return None
         return np.array(self.input_limits[0]), np.array(self.input_limits[1])
 
+    def learner(self, reference: np.ndarray, sample_time: float) -> AIMOLE:
+        """A fresh ``AIMOLE`` for joint-space ``reference`` (the node's and the offline re-run's)."""
+        return AIMOLE(reference, joint_output_matrix(self.input_names), sample_time,
+                      input_limits=self.limits_array(), mode=self.mode, seed=self.seed)
+
 
 def learner_config_to_msg(config: LearnerConfig) -> String:
     """Encode a :class:`LearnerConfig` as JSON in a ``std_msgs/String``."""
-    limits = None if config.input_limits is None else list(map(list, config.input_limits))
-    return String(data=json.dumps({"mode": config.mode, "seed": config.seed,
-                                   "input_limits": limits, "input_names": list(config.input_names)}))
+    return String(data=json.dumps(asdict(config)))  # tuples become JSON lists
 
 
 def learner_config_from_msg(msg: String) -> LearnerConfig:

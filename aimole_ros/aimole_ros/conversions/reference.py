@@ -7,11 +7,10 @@ from typing import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from .checks import (_TIME_TOLERANCE_S, MessageError, _check_matrix, _check_names,
-                     _check_reference_name, _check_sample_time, _freeze, _to_float_array,
+                     _check_reference_name, _check_sample_time, _freeze, _header, _to_float_array,
                      duration_from_seconds, reorder_columns, seconds_from_duration)
 
 
@@ -47,12 +46,16 @@ class Reference:
         """Number of samples ``N``."""
         return self.positions.shape[0]
 
+    def check_sampling(self, data, what: str) -> None:
+        """Raise :class:`MessageError` unless ``data`` has this reference's samples and spacing."""
+        if data.num_samples != self.num_samples or data.sample_time != self.sample_time:
+            raise MessageError(f"{what} has {data.num_samples} samples at {data.sample_time} s, "
+                               f"reference {self.name!r} {self.num_samples} at {self.sample_time} s")
+
 
 def reference_to_msg(reference: Reference, stamp: Time | None = None) -> JointTrajectory:
     """Encode a :class:`Reference` as a ``JointTrajectory`` (name in ``header.frame_id``)."""
-    header = Header(frame_id=reference.name) if stamp is None else Header(
-        frame_id=reference.name, stamp=stamp)
-    return JointTrajectory(header=header, joint_names=list(reference.joint_names), points=[
+    return JointTrajectory(header=_header(stamp, reference.name), joint_names=list(reference.joint_names), points=[
         JointTrajectoryPoint(positions=_to_float_array(row),
                              time_from_start=duration_from_seconds((n + 1) * reference.sample_time))
         for n, row in enumerate(reference.positions)])
@@ -85,18 +88,15 @@ def reference_from_msg(msg: JointTrajectory, joint_names: Sequence[str] | None =
     rows = []
     for n, point in enumerate(msg.points):
         if len(point.positions) != len(sent_names):
-            raise MessageError(
-                f"reference {name!r} point {n} has {len(point.positions)} positions "
-                f"for {len(sent_names)} joints"
-            )
+            raise MessageError(f"reference {name!r} point {n} has {len(point.positions)} "
+                               f"positions for {len(sent_names)} joints")
         rows.append(np.asarray(point.positions, dtype=np.float64))
     sample_time = _check_sample_time(seconds_from_duration(msg.points[0].time_from_start))
     times = np.array([seconds_from_duration(point.time_from_start) for point in msg.points])
     expected = sample_time * np.arange(1, len(msg.points) + 1)
     if np.max(np.abs(times - expected)) > _TIME_TOLERANCE_S:
-        raise MessageError(
-            f"reference {name!r} points are not evenly spaced at (n + 1) * {sample_time} s"
-        )
+        raise MessageError(f"reference {name!r} points are not evenly spaced at (n + 1) * "
+                           f"{sample_time} s")
     positions = np.vstack(rows)
     wanted = sent_names if joint_names is None else list(joint_names)
     positions = reorder_columns(positions, sent_names, wanted, f"reference {name!r} joint names")
