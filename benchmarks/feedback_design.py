@@ -39,6 +39,17 @@ def designs(learner: AIMOLE, x: np.ndarray):
         yield name, design_feedback(model, states, u, learner.output_matrix, learner.input_limits, h)
 
 
+
+def trials_with_a_law(learner, plant, trials: int):
+    """Run ``trials`` trials with the learner's laws; yield ``(trial index, states)`` of each
+    trial after which the learner designed a law for the next one."""
+    for trial in range(trials):
+        u, law = learner.next_input(), learner.feedback_law
+        x = plant.run_trial(u, feedback=law)
+        learner.observe(plant.last_applied_input, x)
+        if learner.feedback_law is not None:
+            yield trial, x
+
 def scara(trials: int, seed: int, reference_name: str) -> None:
     """Per learning trial on the SCARA: gains and margins of the three weight rules."""
     from sim_scara import ScaraArm, ScaraParams, reference_motions
@@ -51,12 +62,7 @@ def scara(trials: int, seed: int, reference_name: str) -> None:
     print(f"SCARA, {reference_name}, seed {seed}: largest gains over the trial (N m/rad, N m s/rad)")
     print("| trial | rule | horizon | K position j1, j2 | K velocity j1, j2 | margin ratio | spectral radius (model) |")
     print("|---|---|---|---|---|---|---|")
-    for trial in range(trials):
-        u, law = learner.next_input(), learner.feedback_law
-        x = arm.run_trial(u, feedback=law)
-        learner.observe(arm.last_applied_input, x)
-        if learner.feedback_law is None:
-            continue
+    for trial, x in trials_with_a_law(learner, arm, trials):
         for name, candidate in designs(learner, x):
             k = np.abs(candidate.gains).max(0)
             print(f"| {trial + 2} | {name} | {candidate.horizon} | {k[0, 0]:.3g}, {k[1, 1]:.3g} "
@@ -75,12 +81,7 @@ def linear_plant(trials: int, seed: int) -> None:
     print(f"\nlinear two-mass test plant, input disturbance 0.02, seed {seed}")
     print("| trial | rule | horizon | margin ratio | spectral radius (model) | spectral radius (true plant) |")
     print("|---|---|---|---|---|---|")
-    for trial in range(trials):
-        u, law = learner.next_input(), learner.feedback_law
-        x = plant.run_trial(u, feedback=law)
-        learner.observe(plant.last_applied_input, x)
-        if learner.feedback_law is None:
-            continue
+    for trial, x in trials_with_a_law(learner, plant, trials):
         for name, candidate in designs(learner, x):
             true = max(np.max(np.abs(np.linalg.eigvals(plant.a - plant.b @ k))) for k in candidate.gains)
             print(f"| {trial + 2} | {name} | {candidate.horizon} | {candidate.margin:.3g} "

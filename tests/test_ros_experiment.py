@@ -96,12 +96,33 @@ def test_short_experiment_learns_and_writes_the_run_folder(tmp_path):
 
 
 def test_a_failing_node_fails_the_experiment_and_stops_the_others(tmp_path):
+    # the command line accepts only known motions; a parameter file can still name another,
+    # and then the trial manager fails at start
+    config = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
+    parameters = yaml.safe_load(config.read_text())
+    parameters["trial_manager"]["ros__parameters"]["references"] = ["no_such_motion"]
+    parameter_file = tmp_path / "params.yaml"
+    parameter_file.write_text(yaml.safe_dump(parameters))
     run_dir = tmp_path / "run"
-    completed = _aimole("experiment", "--references", "no_such_motion", "--trials", "1",
+    completed = _aimole("experiment", "--params-file", str(parameter_file), "--trials", "1",
                         "--output", str(run_dir), timeout=120)
     assert completed.returncode != 0
     assert "trial_manager failed" in completed.stdout and "unknown references" in completed.stdout
     assert not _processes_mentioning(str(run_dir)), "a node outlived the experiment"
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--duration", "-1"], "--duration must be a finite number"),
+    (["--duration", "nan"], "--duration must be a finite number"),
+    (["--references", "nonexistent"], "invalid choice: 'nonexistent'"),
+    (["--trials", "0"], "--trials must be at least 1"),
+])
+def test_bad_arguments_are_refused_before_anything_starts(tmp_path, arguments, message):
+    run_dir = tmp_path / "run"
+    completed = _aimole("experiment", *arguments, "--output", str(run_dir), timeout=60)
+    assert completed.returncode != 0
+    assert message in completed.stderr and "Traceback" not in completed.stderr
+    assert not run_dir.exists() and not _processes_mentioning(str(run_dir))
 
 
 def test_ctrl_c_stops_every_node_and_leaves_a_readable_bag(tmp_path):

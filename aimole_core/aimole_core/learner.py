@@ -42,6 +42,7 @@ import numpy as np
 from .dynamics_model import GPDynamicsModel
 from .excitation import ExcitationSearch, noise_std_estimate
 from .feedback import FeedbackLaw, design_feedback
+from .metrics import error_norm, normalized_error
 from .paper_rule import PaperRule
 from .predictive_step import PredictiveRule
 from .rollout import anchored_rollout
@@ -344,12 +345,9 @@ class AIMOLE:
         check_shape(x, (self.num_samples + 1, self.num_states), "x_measured")
         foreign = self._foreign_count(u, x)
         outputs = self.output_of(x)
-        error_norm = float(np.linalg.norm(self.reference - outputs))
-        first = error_norm if self._first_error_norm is None else self._first_error_norm
-        if first > 0.0:
-            eps = error_norm / first
-        else:
-            eps = 0.0 if error_norm == 0.0 else float("inf")
+        norm = error_norm(self.reference, outputs)
+        first = norm if self._first_error_norm is None else self._first_error_norm
+        eps = normalized_error(norm, first)
         trial = Trial(self.num_trials, u, x)
         trials = self._trials + [trial]
 
@@ -401,6 +399,10 @@ class AIMOLE:
     def expected_input(self, x_measured: np.ndarray) -> np.ndarray:
         """What the plant should have applied on the trial that measured ``x_measured``: the
         proposal, with :attr:`feedback_law` (if any) applied to the measured states.
+
+        Parameters
+        ----------
+        x_measured : ndarray, shape (N+1, M)
 
         Returns
         -------
@@ -538,7 +540,17 @@ def learn(
 
 
 def accepts_feedback(plant) -> bool:
-    """True if ``plant.run_trial`` takes a ``feedback`` keyword argument (or any keyword)."""
+    """True if ``plant.run_trial`` takes a ``feedback`` keyword argument (or any keyword).
+
+    Parameters
+    ----------
+    plant : object
+        Has ``run_trial``.
+
+    Returns
+    -------
+    bool
+    """
     try:
         parameters = inspect.signature(plant.run_trial).parameters.values()
     except (TypeError, ValueError):  # a builtin without a signature: cannot be shown to accept it

@@ -210,10 +210,20 @@ class StepRule(ABC):
         """
 
     def feedback_bound(self, problem: LearningProblem) -> Optional[np.ndarray]:
-        """Largest feedback correction per input and sample for the next trial (shape
-        ``(R,)``), or ``None`` for no bound (the default). A rule with a trust region bounds the
-        correction like its own steps: it changes the input where the model has not been
-        checked."""
+        """Largest feedback correction per input and sample for the next trial.
+
+        A rule with a trust region bounds the correction like its own steps: it changes the
+        input where the model has not been checked.
+
+        Parameters
+        ----------
+        problem : LearningProblem
+
+        Returns
+        -------
+        ndarray, shape (R,), or None
+            ``None`` (the default): no bound.
+        """
         return None
 
     def describe(self) -> str:

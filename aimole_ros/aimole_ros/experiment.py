@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.util
+import math
 import os
 import signal
 import subprocess
@@ -41,6 +42,7 @@ from rich import box
 from rich.console import Console
 from rich.live import Live
 from rich.table import Table
+from scara_task import REFERENCE_NAMES
 
 from aimole_ros import topics
 from aimole_ros.conversions import PHASE_CODES
@@ -319,7 +321,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "experiment", help="run the learning experiment through ROS 2 and write a run folder",
         description=__doc__.split("\n\n")[1], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--references", nargs="+", default=[], metavar="NAME",
-                        help="reference motions to learn (default: all)")
+                        choices=REFERENCE_NAMES,
+                        help=f"reference motions to learn, from {', '.join(REFERENCE_NAMES)} "
+                             "(default: all)")
     parser.add_argument("--trials", type=int, default=15, help="trials per reference, probes included")
     parser.add_argument("--duration", type=float, default=0.0,
                         help="trial length in seconds (0: each motion's own length)")
@@ -339,8 +343,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 
 def _run_from_arguments(arguments: argparse.Namespace) -> int:
+    # checked before anything starts: a bad value must not start four nodes or leave a folder
     if arguments.trials < 1:
         raise SystemExit("aimole experiment: --trials must be at least 1")
+    if not (math.isfinite(arguments.duration) and arguments.duration >= 0.0):
+        raise SystemExit(f"aimole experiment: --duration must be a finite number of seconds >= 0 "
+                         f"(0: each motion's own length), got {arguments.duration}")
     if arguments.params_file is not None and not arguments.params_file.is_file():
         raise SystemExit(f"aimole experiment: no parameter file {arguments.params_file}")
     settings = ExperimentSettings(list(arguments.references), arguments.trials, arguments.duration,
