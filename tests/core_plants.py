@@ -63,18 +63,22 @@ class NonlinearPlant3:
         self.x0 = np.array([0.2, -0.1, 0.05, 0.0, 0.0, 0.0])
         self.coupling = np.array([[0.0, 0.6, 0.0], [0.4, 0.0, 0.5], [0.0, 0.3, 0.0]])
 
+    def advance(self, x: np.ndarray, u_sample: np.ndarray) -> np.ndarray:
+        """The state one sample after ``x`` under the held input ``u_sample``."""
+        q, dq = x[:3].copy(), x[3:].copy()
+        h = self.ts / 5
+        for _ in range(5):
+            ddq = (-3.0 * np.sin(q) - 1.2 * dq + 1.5 * u_sample + 0.5 * np.sin(u_sample)
+                   + self.coupling @ np.sin(q - np.roll(q, 1)))
+            dq = dq + h * ddq
+            q = q + h * dq
+        return np.concatenate([q, dq])
+
     def run_trial(self, u: np.ndarray) -> np.ndarray:
         x = np.empty((u.shape[0] + 1, 6))
         x[0] = self.x0
-        q, dq = self.x0[:3].copy(), self.x0[3:].copy()
-        h = self.ts / 5
         for n in range(u.shape[0]):
-            for _ in range(5):
-                ddq = (-3.0 * np.sin(q) - 1.2 * dq + 1.5 * u[n] + 0.5 * np.sin(u[n])
-                       + self.coupling @ np.sin(q - np.roll(q, 1)))
-                dq = dq + h * ddq
-                q = q + h * dq
-            x[n + 1] = np.concatenate([q, dq])
+            x[n + 1] = self.advance(x[n], u[n])
         return x
 
 

@@ -193,17 +193,10 @@ def test_learning_with_feedback_on_a_nonlinear_plant():
         def run_trial(self, u, feedback=None):
             x = np.empty((u.shape[0] + 1, 6))
             x[0] = self.x0
-            q, dq = self.x0[:3].copy(), self.x0[3:].copy()
             applied = np.empty_like(u)
-            h = self.ts / 5
             for n in range(u.shape[0]):
                 applied[n] = u[n] if feedback is None else feedback.applied_input(n, x[n])
-                for _ in range(5):
-                    ddq = (-3.0 * np.sin(q) - 1.2 * dq + 1.5 * applied[n] + 0.5 * np.sin(applied[n])
-                           + self.coupling @ np.sin(q - np.roll(q, 1)))
-                    dq = dq + h * ddq
-                    q = q + h * dq
-                x[n + 1] = np.concatenate([q, dq])
+                x[n + 1] = self.advance(x[n], applied[n])
             self.last_applied_input = applied
             return x
 
