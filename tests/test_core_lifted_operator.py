@@ -161,22 +161,3 @@ def test_the_default_threshold_is_what_lifted_operator_reads(monkeypatch):
     assert not lifted_operator(a, b, np.eye(2, 4)).is_dense
     monkeypatch.setattr(lifted_module, "DENSE_MAX_SAMPLES", 100)
     assert lifted_operator(a, b, np.eye(2, 4)).is_dense
-
-
-def test_a_low_rank_correction_is_added_in_every_product_and_block_norm():
-    a, b = random_jacobians(130, 4, 2, seed=21)
-    c = np.eye(2, 4)
-    rng = np.random.default_rng(4)
-    left, right = rng.normal(size=(260, 2)), rng.normal(size=(2, 260)) / 30.0
-    truth = lifted_jacobian(a, b, c) + left @ right
-    for operator in (LiftedJacobian.from_state_space(a, b, c, chunk=16).plus_low_rank(left, right),
-                     lifted_operator(a, b, c, dense_max_samples=1000).plus_low_rank(left, right)):
-        v, w = rng.normal(size=260), rng.normal(size=260)
-        np.testing.assert_allclose(operator @ v, truth @ v, rtol=1e-11, atol=1e-11)
-        np.testing.assert_allclose(operator.rmatvec(w), truth.T @ w, rtol=1e-11, atol=1e-11)
-        np.testing.assert_allclose(operator.to_dense(), truth, rtol=1e-12, atol=1e-13)
-        rows, cols = operator.block_norms()
-        np.testing.assert_allclose(rows, [np.linalg.norm(truth[k::2], 2) for k in range(2)], rtol=1e-9)
-        np.testing.assert_allclose(cols, [np.linalg.norm(truth[:, k::2], 2) for k in range(2)], rtol=1e-9)
-    with pytest.raises(ValueError, match="do not fit"):
-        LiftedJacobian.from_state_space(a, b, c).plus_low_rank(left, right.T)

@@ -46,7 +46,7 @@ from .metrics import error_norm, normalized_error
 from .paper_rule import PaperRule
 from .predictive_step import PredictiveRule
 from .rollout import anchored_rollout
-from .step_rule import HISTORY_LENGTH, LearningProblem, Proposal, StepRule, Trial, UpdateReport
+from .step_rule import LearningProblem, Proposal, StepRule, Trial, UpdateReport
 from .trust_region import TrustRegionRule
 from .validation import (as_finite_array, check_shape, validate_input_limits, validate_mode,
                          validate_output_matrix, validate_reference, validate_sample_time)

@@ -82,7 +82,6 @@ class LiftedJacobian:
         self._chunks = chunks
         self._state_space = state_space
         self._dense_products: Optional[LinearOperator] = None
-        self._low_rank: Optional[Tuple[np.ndarray, np.ndarray]] = None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -161,33 +160,6 @@ class LiftedJacobian:
         return cls(num_samples, num_outputs, num_inputs, chunks=(local, to_output, phi, transfer),
                    state_space=(a, b, c))
 
-    def plus_low_rank(self, left: np.ndarray, right: np.ndarray) -> "LiftedJacobian":
-        """``P + left @ right`` without forming it (e.g. a multi-secant correction ``R D^+``).
-
-        Parameters
-        ----------
-        left : ndarray, shape (O N, k)
-        right : ndarray, shape (k, R N)
-
-        Returns
-        -------
-        LiftedJacobian
-            The same representation with the factors added in every product (``O(N k)`` per
-            product; the correction is not causal, so no product may skip ``P``'s zero triangle
-            for it).
-        """
-        left = np.asarray(left, dtype=np.float64)
-        right = np.asarray(right, dtype=np.float64)
-        if left.shape[0] != self.shape[0] or right.shape[1] != self.shape[1] or left.shape[1] != right.shape[0]:
-            raise ValueError(f"factors {left.shape} and {right.shape} do not fit P of shape {self.shape}")
-        total = LiftedJacobian(self.num_samples, self.num_outputs, self.num_inputs, dense=self.dense,
-                               chunks=self._chunks, state_space=self._state_space)
-        if self._low_rank is not None:
-            left = np.hstack([self._low_rank[0], left])
-            right = np.vstack([self._low_rank[1], right])
-        total._low_rank = (left, right)
-        return total
-
     # ------------------------------------------------------------------ properties
     @property
     def is_dense(self) -> bool:
@@ -197,16 +169,14 @@ class LiftedJacobian:
     @property
     def nbytes(self) -> int:
         """Memory held by the representation (bytes)."""
-        extra = 0 if self._low_rank is None else sum(x.nbytes for x in self._low_rank)
         if self.dense is not None:
-            return int(self.dense.nbytes + extra)
-        return int(sum(x.nbytes for x in self._chunks) + extra)
+            return int(self.dense.nbytes)
+        return int(sum(x.nbytes for x in self._chunks))
 
     def all_finite(self) -> bool:
         """True if every stored number is finite (products may still overflow)."""
-        extra = () if self._low_rank is None else self._low_rank
         stored = (self.dense,) if self.dense is not None else self._chunks
-        return all(bool(np.all(np.isfinite(x))) for x in (*stored, *extra))
+        return all(bool(np.all(np.isfinite(x))) for x in stored)
 
     # ------------------------------------------------------------------ products
     def matvec(self, v: np.ndarray) -> np.ndarray:
@@ -215,10 +185,7 @@ class LiftedJacobian:
         if v.size != self.shape[1]:
             raise ValueError(f"vector of length {v.size}, P has {self.shape[1]} columns")
         if self.dense is not None:
-            out = self._dense_operator().matvec(v)
-            if self._low_rank is not None:
-                out = out + self._low_rank[0] @ (self._low_rank[1] @ v)
-            return out
+            return self._dense_operator().matvec(v)
         local, to_output, to_state, transfer = self._chunks
         count = local.shape[0]
         padded = np.zeros(count * local.shape[2])
@@ -233,10 +200,7 @@ class LiftedJacobian:
             starts[k] = s
             s = transfer[k] @ s + drive[k]
         out += np.matmul(to_output, starts[:, :, None])[:, :, 0]
-        out = out.reshape(-1)[:self.shape[0]]
-        if self._low_rank is not None:
-            out = out + self._low_rank[0] @ (self._low_rank[1] @ v)
-        return out
+        return out.reshape(-1)[:self.shape[0]]
 
     def rmatvec(self, w: np.ndarray) -> np.ndarray:
         """``P^T w`` for ``w`` of length ``O N``; returns length ``R N`` (adjoint recursion)."""
@@ -244,10 +208,7 @@ class LiftedJacobian:
         if w.size != self.shape[0]:
             raise ValueError(f"vector of length {w.size}, P has {self.shape[0]} rows")
         if self.dense is not None:
-            out = self._dense_operator().rmatvec(w)
-            if self._low_rank is not None:
-                out = out + self._low_rank[1].T @ (self._low_rank[0].T @ w)
-            return out
+            return self._dense_operator().rmatvec(w)
         local, to_output, to_state, transfer = self._chunks
         count = local.shape[0]
         padded = np.zeros(count * local.shape[1])
@@ -261,10 +222,7 @@ class LiftedJacobian:
             ends[k] = lam
             lam = transfer[k].T @ lam + from_outputs[k]
         out += np.matmul(ends[:, None, :], to_state)[:, 0, :]
-        out = out.reshape(-1)[:self.shape[1]]
-        if self._low_rank is not None:
-            out = out + self._low_rank[1].T @ (self._low_rank[0].T @ w)
-        return out
+        return out.reshape(-1)[:self.shape[1]]
 
     def _dense_operator(self) -> LinearOperator:
         from .norm_optimal import causal_operator  # skips the zero upper block triangle
@@ -286,12 +244,11 @@ class LiftedJacobian:
     def to_dense(self) -> np.ndarray:
         """The dense ``P`` (``O(N^2)`` memory: for tests and small ``N``)."""
         if self.dense is not None:
-            return self.dense if self._low_rank is None else self.dense + self._low_rank[0] @ self._low_rank[1]
+            return self.dense
         a, b, c = self._state_space
         from .rollout import lifted_jacobian  # the reference construction
 
-        p = lifted_jacobian(a, b, c)
-        return p if self._low_rank is None else p + self._low_rank[0] @ self._low_rank[1]
+        return lifted_jacobian(a, b, c)
 
     def finite_part(self) -> "LiftedJacobian":
         """An operator without non-finite numbers (for a degenerate model's Jacobians).
@@ -312,8 +269,6 @@ class LiftedJacobian:
                 cleaned = LiftedJacobian.from_state_space(np.where(np.isfinite(a), a, 0.0),
                                                           np.where(np.isfinite(b), b, 0.0), c,
                                                           self._chunks[0].shape[1] // self.num_outputs)
-        if self._low_rank is not None:
-            cleaned = cleaned.plus_low_rank(*(np.where(np.isfinite(x), x, 0.0) for x in self._low_rank))
         return cleaned
 
     # ------------------------------------------------------------------ block norms
@@ -351,7 +306,7 @@ class LiftedJacobian:
         col_norms : ndarray, shape (R,)
             ``||[P^{1r}; .. ; P^{Or}]||``. ``nan`` where the products are not finite.
         """
-        if self.dense is not None and self._low_rank is None:
+        if self.dense is not None:
             from .norm_optimal import dense_block_norms
 
             return dense_block_norms(self.dense, self.num_outputs, self.num_inputs)
