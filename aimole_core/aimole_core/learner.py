@@ -142,6 +142,37 @@ def fit_model(rule: StepRule, trials: Sequence[Trial], num_states: int, num_inpu
     return model.fit([(t.u, t.x) for t in trials], warm_starts)
 
 
+def fit_and_propose(rule: StepRule, problem: LearningProblem, trials: Sequence[Trial],
+                    warm_starts: Optional[List[np.ndarray]] = None
+                    ) -> Tuple[Proposal, GPDynamicsModel]:
+    """Fit the model ``rule`` asks for on the trials it picks, and let it propose.
+
+    Parameters
+    ----------
+    rule : StepRule
+        Started (probing has ended).
+    problem : LearningProblem
+    trials : sequence of Trial
+        Every observed trial, oldest first.
+    warm_starts : list of ndarray, optional
+        Previous GP optimum per state.
+
+    Returns
+    -------
+    proposal : Proposal
+        Its report's ``seconds`` include the fit (``fit``).
+    model : GPDynamicsModel
+        The fitted model.
+    """
+    start = time.perf_counter()
+    model = fit_model(rule, rule.training_trials(problem, trials), problem.output_matrix.shape[1],
+                      trials[-1].u.shape[1], problem.seed, warm_starts)
+    fit_seconds = time.perf_counter() - start
+    proposal = rule.propose(problem, model, trials)
+    proposal.report.seconds = {"fit": fit_seconds, **proposal.report.seconds}
+    return proposal, model
+
+
 def learning_update(
     trials: List[Tuple[np.ndarray, np.ndarray]],
     reference: np.ndarray,
@@ -183,12 +214,7 @@ def learning_update(
     history = [Trial(k, np.asarray(u, dtype=float), np.asarray(x, dtype=float))
                for k, (u, x) in enumerate(trials)]
     rule.start(problem, history)
-    start = time.perf_counter()
-    model = fit_model(rule, rule.training_trials(problem, history), problem.output_matrix.shape[1],
-                      history[-1].u.shape[1], seed, warm_starts)
-    fit_seconds = time.perf_counter() - start
-    proposal = rule.propose(problem, model, history)
-    proposal.report.seconds = {"fit": fit_seconds, **proposal.report.seconds}
+    proposal, model = fit_and_propose(rule, problem, history, warm_starts)
     return proposal.input, proposal.model or model, proposal.report
 
 
@@ -370,12 +396,8 @@ class AIMOLE:
             rule.judge(problem, trial)
         if phase == "learning":
             start = time.perf_counter()
-            model = fit_model(rule, rule.training_trials(problem, trials), self.num_states,
-                              self.num_inputs, self.seed, warm)
-            fit_seconds = time.perf_counter() - start
-            proposal = rule.propose(problem, model, trials)
+            proposal, model = fit_and_propose(rule, problem, trials, warm)
             next_input, report = proposal.input, proposal.report
-            report.seconds = {"fit": fit_seconds, **report.seconds}
             warm = model.log_hyperparameters
             model = proposal.model or model
             if self.feedback:
