@@ -77,6 +77,7 @@ def test_every_node_names_a_declared_executable_that_exists():
         ("sim_scara", "scara_sim"),
         ("aimole_ros", "recorder"),
         ("aimole_ros", "learner"),
+        ("aimole_ros", "watchdog"),
         ("aimole_ros", "trial_manager"),
     }
     for node in nodes:
@@ -102,6 +103,10 @@ def _constructed_node(executable: str):
         from aimole_ros.recorder_node import RecorderNode
 
         return RecorderNode()
+    if executable == "watchdog":
+        from aimole_ros.watchdog_node import WatchdogNode
+
+        return WatchdogNode()
     if executable == "scara_sim":
         from sim_scara.scara_sim_node import ScaraSimNode
 

@@ -53,17 +53,28 @@ NODES: tuple[tuple[str, str], ...] = (
     ("recorder", "aimole_ros.recorder_node"),
     ("scara_sim", "sim_scara.scara_sim_node"),
     ("learner", "aimole_ros.learner_node"),
+    ("watchdog", "aimole_ros.watchdog_node"),
     ("trial_manager", "aimole_ros.trial_manager_node"),
 )
-#: Stop order: the trial manager first (it commands zero torque), the recorder last but one so
-#: that it still sees that command, the simulator last.
-STOP_ORDER = ("trial_manager", "learner", "recorder", "scara_sim")
+#: Stop order: the trial manager first (it commands zero torque), then the watchdog (which
+#: commands it if the trial manager could not), the recorder last but one so that it still sees
+#: those commands, the simulator last.
+STOP_ORDER = ("trial_manager", "watchdog", "learner", "recorder", "scara_sim")
 
 _PHASE_NAMES = {code: name for name, code in PHASE_CODES.items()}
 # How long a process may take to exit after SIGINT before it gets SIGTERM, then SIGKILL [s].
 _STOP_GRACE_S = 10.0
 # How long to wait for the learner to be discovered before starting the trial manager [s].
 _STARTUP_TIMEOUT_S = 30.0
+# How long to wait for the watchdog's record of a trial cut by the trial manager's death [s].
+_WATCHDOG_WAIT_S = 10.0
+
+
+def _spin_until(executor: SingleThreadedExecutor, done, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while not done() and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+    return bool(done())
 
 
 def default_parameter_file() -> Path:
@@ -266,9 +277,8 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
             if name == "trial_manager":
                 # Volatile progress messages sent before our subscription matched would be lost:
                 # let discovery pair us with the learner before the first trial can start.
-                deadline = time.monotonic() + _STARTUP_TIMEOUT_S
-                while progress_sub.get_publisher_count() == 0 and time.monotonic() < deadline:
-                    executor.spin_once(timeout_sec=0.1)
+                _spin_until(executor, lambda: progress_sub.get_publisher_count() > 0,
+                            _STARTUP_TIMEOUT_S)
             nodes.start(name, module, settings.node_arguments(name, bag_dir))
         # A terminal gets a live table; a log file or pipe one line per trial as it happens.
         live = Live(progress.render(), console=console, refresh_per_second=4) if console.is_terminal else None
@@ -281,6 +291,9 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
                 if failure is not None or nodes.processes["trial_manager"].poll() == 0:
                     break
             executor.spin_once(timeout_sec=0.5)  # the last progress message
+            if failure is not None and failure[0] == "trial_manager" and failure[1] < 0:
+                # a dead streamer: the watchdog's zero torque and aborted record come within its lease
+                _spin_until(executor, lambda: progress.aborts, _WATCHDOG_WAIT_S)
             progress.show_new(shown, live, console)
     except KeyboardInterrupt:
         console.print("[yellow]interrupted: stopping the nodes")

@@ -12,7 +12,9 @@ so that a subscriber that joins late (discovery is not instant) still gets the l
 
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
+                       ReliabilityPolicy)
 
 JOINT_STATES = "/joint_states"
 EFFORT_COMMANDS = "/effort_controller/commands"
@@ -33,11 +35,20 @@ STREAM_QOS = _reliable(1000, DurabilityPolicy.VOLATILE)
 LATCHED_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
 RESULT_QOS = _reliable(10, DurabilityPolicy.VOLATILE)
 PROGRESS_QOS = _reliable(100, DurabilityPolicy.VOLATILE)
+#: Torque commands: the stream's QoS with an automatic liveliness lease, so that a subscriber
+#: that asks for a lease (the watchdog) is told within it when the streaming process dies. A
+#: subscriber without a lease (a stock ros2_control controller) matches it unchanged.
+COMMAND_LEASE_S = 0.2
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_QOS.depth,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE,
+                         liveliness=LivelinessPolicy.AUTOMATIC,
+                         liveliness_lease_duration=Duration(seconds=COMMAND_LEASE_S))
 
 #: Every topic of an experiment: name -> (type string as in a bag, QoS it is published with).
 EXPERIMENT_TOPICS: dict[str, tuple[str, QoSProfile]] = {
     JOINT_STATES: ("sensor_msgs/msg/JointState", STREAM_QOS),
-    EFFORT_COMMANDS: ("std_msgs/msg/Float64MultiArray", STREAM_QOS),
+    EFFORT_COMMANDS: ("std_msgs/msg/Float64MultiArray", COMMAND_QOS),
     REFERENCE: ("trajectory_msgs/msg/JointTrajectory", LATCHED_QOS),
     INPUT_TRAJECTORY: ("aimole_msgs/msg/InputTrajectory", LATCHED_QOS),
     TRIAL_RESULT: ("aimole_msgs/msg/TrialResult", RESULT_QOS),

@@ -104,7 +104,7 @@ class TrialManagerNode(Node):
         self._progress: set[tuple[str, int]] = set()
         self._bounds: np.ndarray | None = None  # tracking-error bounds of the running trial
 
-        self._command_pub = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
+        self._command_pub = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.COMMAND_QOS)
         self._reference_pub = self.create_publisher(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
         self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
         self._state_sub = self.create_subscription(JointState, topics.JOINT_STATES,

@@ -35,6 +35,11 @@ recorder:
   ros__parameters:
     split_period: 30.0             # s; the bag also splits after every trial result
 
+watchdog:
+  ros__parameters:
+    joint_names: [joint1, joint2]
+    liveliness_lease: 0.5          # s; the trial manager's command publisher offers 0.2 s
+
 scara_sim:
   ros__parameters:
     sample_time: 0.01              # must equal the trial manager's

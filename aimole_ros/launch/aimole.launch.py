@@ -10,7 +10,9 @@ Every node reads ``config/aimole.yaml`` (or ``params_file:=...``). Arguments:
   ``bag_dir`` parameter, by default time-stamped in the working directory); the trial manager
   then waits for the recorder before its first trial.
 
-``aimole experiment`` starts the same four nodes as plain processes where ``ros2 launch`` is
+The ``watchdog`` always runs: it commands zero torque if the trial manager dies mid-trial.
+
+``aimole experiment`` starts the same nodes as plain processes where ``ros2 launch`` is
 not installed.
 """
 
@@ -40,6 +42,8 @@ def generate_launch_description() -> LaunchDescription:
             Node(package="aimole_ros", executable="recorder", name="recorder", output="screen",
                  parameters=[params_file], condition=IfCondition(LaunchConfiguration("record"))),
             Node(package="aimole_ros", executable="learner", name="learner", output="screen",
+                 parameters=[params_file]),
+            Node(package="aimole_ros", executable="watchdog", name="watchdog", output="screen",
                  parameters=[params_file]),
             Node(package="aimole_ros", executable="trial_manager", name="trial_manager",
                  output="screen", parameters=[params_file, {"recorder_node": "recorder"}],

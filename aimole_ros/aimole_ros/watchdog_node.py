@@ -1,0 +1,140 @@
+"""ROS 2 node ``watchdog``: zero torque when the process that streams torques dies mid-trial.
+
+A separate, minimal process that holds no learning state. It subscribes to
+``/effort_controller/commands`` asking for an automatic-liveliness lease of
+``liveliness_lease`` seconds; the trial manager's command publisher offers a shorter one
+(:data:`aimole_ros.topics.COMMAND_QOS`), so DDS reports the death of the streaming process (a
+SIGKILL, a crash, a frozen machine's lost heartbeat) as a liveliness change within the lease,
+without any polling. If the last command on the topic was a non-zero torque at that moment, the
+watchdog
+
+1. publishes zero torque on ``/effort_controller/commands``;
+2. publishes the cut trial on ``/aimole/trial_result`` as aborted (what was applied and measured
+   up to the death, padded as the trial manager pads an aborted trial), so the recorder keeps
+   it and the learner does not learn from it;
+3. logs the reason.
+
+It follows ``/aimole/input_trajectory``, ``/joint_states`` and ``/aimole/trial_result`` to know
+the trial in progress (:class:`aimole_ros.watchdog.TrialInProgress`).
+
+On a real arm this node is a second line only: the arm's own controller must stop on a command
+timeout, because the watchdog shares the controller PC and its network with the trial manager
+(see the README, "Safety on a real arm").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from aimole_msgs.msg import InputTrajectory, TrialResult
+from rclpy.duration import Duration
+from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import LivelinessPolicy, QoSProfile
+from scara_task import JOINT_NAMES
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from aimole_ros import topics
+from aimole_ros.conversions import (MessageError, effort_command_msg, input_trajectory_from_msg,
+                                    joint_state_sample, trial_result_to_msg)
+from aimole_ros.node_main import run_node
+from aimole_ros.parameters import Param, declare_parameters
+from aimole_ros.watchdog import TrialInProgress
+
+NODE_NAME = "watchdog"
+PARAMETERS = (
+    Param("joint_names", list(JOINT_NAMES), "joints, in the effort controller's command order",
+          kind=Parameter.Type.STRING_ARRAY),
+    Param("liveliness_lease", 0.5, "longest silence of the torque streamer's DDS liveliness "
+          f"before it counts as dead [s] (at least its offer, {topics.COMMAND_LEASE_S} s)",
+          topics.COMMAND_LEASE_S, 60.0),
+)
+
+
+def watch_qos(lease_s: float) -> QoSProfile:
+    """Command-topic subscription QoS that asks for an automatic-liveliness lease.
+
+    Parameters
+    ----------
+    lease_s : float
+        Requested lease [s]; must not be shorter than the publishers' offer.
+
+    Returns
+    -------
+    rclpy.qos.QoSProfile
+    """
+    offered = topics.COMMAND_QOS
+    return QoSProfile(history=offered.history, depth=offered.depth,
+                      reliability=offered.reliability, durability=offered.durability,
+                      liveliness=LivelinessPolicy.AUTOMATIC,
+                      liveliness_lease_duration=Duration(seconds=lease_s))
+
+
+class WatchdogNode(Node):
+    """Commands zero torque when a command publisher dies mid-trial; see the module docstring."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        values = declare_parameters(self, PARAMETERS)
+        self._trial = TrialInProgress(tuple(values["joint_names"]))
+        self._command_pub = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS,
+                                                  topics.COMMAND_QOS)
+        self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT,
+                                                 topics.RESULT_QOS)
+        self.create_subscription(
+            Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command,
+            watch_qos(float(values["liveliness_lease"])),
+            event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_liveliness))
+        self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, topics.STREAM_QOS)
+        self.create_subscription(InputTrajectory, topics.INPUT_TRAJECTORY, self._on_input,
+                                 topics.LATCHED_QOS)
+        self.create_subscription(TrialResult, topics.TRIAL_RESULT, self._on_result,
+                                 topics.RESULT_QOS)
+        self.get_logger().info(f"watching {topics.EFFORT_COMMANDS} (liveliness lease "
+                               f"{values['liveliness_lease']} s)")
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        self._trial.on_command(np.asarray(msg.data, dtype=float))
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            self._trial.on_state(joint_state_sample(msg, self._trial.joint_names))
+        except MessageError:
+            pass  # the trial manager rejects and logs it
+
+    def _on_input(self, msg: InputTrajectory) -> None:
+        try:
+            self._trial.on_input(input_trajectory_from_msg(msg, self._trial.joint_names))
+        except MessageError:
+            pass  # the trial manager rejects and logs it
+
+    def _on_result(self, msg: TrialResult) -> None:
+        self._trial.on_result(msg.reference_name, msg.trial_index)
+
+    def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
+        if info.alive_count_change >= 0 and info.not_alive_count_change <= 0:
+            return  # a publisher appeared or came back
+        if not self._trial.needs_zero():
+            return
+        cause = (f"torque streamer lost (a publisher of {topics.EFFORT_COMMANDS} missed its "
+                 "liveliness lease with a non-zero torque commanded): watchdog commanded zero torque")
+        self._command_pub.publish(effort_command_msg(np.zeros(len(self._trial.joint_names))))
+        self._trial.on_command(np.zeros(len(self._trial.joint_names)))
+        trial = self._trial.aborted_trial(cause)
+        if trial is None:
+            self.get_logger().error(f"{cause}; no trial was in progress")
+            return
+        self._result_pub.publish(trial_result_to_msg(trial, self.get_clock().now().to_msg()))
+        self._trial.on_result(trial.reference_name, trial.trial_index)
+        self.get_logger().error(f"{trial.reference_name} trial {trial.trial_index} ABORTED: "
+                                f"{trial.abort_reason}")
+
+
+def main(args: list[str] | None = None) -> None:
+    """Watch the command stream until SIGINT or SIGTERM."""
+    run_node(NODE_NAME, __doc__, args, PARAMETERS, WatchdogNode)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,119 @@
+"""Fault injection into a running ``aimole experiment``: real processes, loopback DDS.
+
+Each test injects one fault into the stack ``aimole experiment`` starts and checks, from a
+probe on the same domain and from the bag afterwards: the last command on the command topic is
+zero torque (and how long after the fault the first zero came), the reason in the log and in the
+trial result, a bag that ``rosbags`` opens with every completed trial, and the exit code. The
+measured rows go to the fault matrix (:mod:`fault_log`, ``docs/FAULTS.md``).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rosbags.highlevel import AnyReader
+from std_msgs.msg import Float64MultiArray
+
+import fault_log
+from aimole_ros import topics
+from aimole_ros.experiment import experiment_environment
+from ros_harness import Probe
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
+
+
+def _child_pid(parent: int, module: str) -> int:
+    """Process id of the child of ``parent`` running ``python -m module``."""
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            stat = Path(f"/proc/{pid}/stat").read_text()
+            command = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        if int(stat.rsplit(")", 1)[1].split()[1]) == parent and module in command:
+            return int(pid)
+    raise LookupError(f"no child {module} of {parent}")
+
+
+class Commands:
+    """Every torque command a probe receives, with its arrival time."""
+
+    def __init__(self, probe: Probe) -> None:
+        self.received: list[tuple[float, list[float]]] = []
+        probe.node.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS,
+                                       lambda m: self.received.append((time.monotonic(), list(m.data))),
+                                       topics.STREAM_QOS)
+
+    def nonzero_run(self) -> int:
+        """How many non-zero commands arrived since the last zero one."""
+        count = 0
+        for _, data in reversed(self.received):
+            if not any(data):
+                break
+            count += 1
+        return count
+
+    def first_zero_after(self, moment: float) -> float | None:
+        """Arrival time of the first zero command after ``moment``."""
+        return next((t for t, data in self.received if t > moment and not any(data)), None)
+
+
+def _start_experiment(run_dir: Path, *arguments: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "aimole_ros.cli", "experiment", "--references", "workspace_sweep",
+         "--duration", "2.0", "--output", str(run_dir), *arguments],
+        env=experiment_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _bag(run_dir: Path) -> dict[str, list]:
+    """Decoded messages per topic of the run's bag (rosbags must open it)."""
+    messages: dict[str, list] = {}
+    with AnyReader([run_dir / "bag"]) as reader:
+        for connection, _, raw in reader.messages():
+            messages.setdefault(connection.topic, []).append(reader.deserialize(raw, connection.msgtype))
+    return messages
+
+
+def test_trial_manager_killed_mid_trial_ends_at_zero_torque_with_an_aborted_record(tmp_path):
+    run_dir = tmp_path / "run"
+    with Probe("fault_probe") as probe:
+        commands = Commands(probe)
+        experiment = _start_experiment(run_dir, "--trials", "3", "--timing", "realtime")
+        try:
+            # mid-trial: the streamer has been sending non-zero torques for a while
+            assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), "no trial streamed"
+            streamer = _child_pid(experiment.pid, "aimole_ros.trial_manager_node")
+            killed_at = time.monotonic()
+            os.kill(streamer, signal.SIGKILL)
+            assert probe.spin_until(lambda: commands.first_zero_after(killed_at) is not None, 30.0)
+            time_to_zero = commands.first_zero_after(killed_at) - killed_at
+            output, _ = experiment.communicate(timeout=120)
+        finally:
+            if experiment.poll() is None:
+                experiment.kill()
+    assert experiment.returncode == 1, output
+    assert "trial_manager failed (exit code -9)" in output
+    assert "aborted:" in output and "torque streamer lost" in output, output
+    watchdog_log = (run_dir / "logs" / "watchdog.log").read_text()
+    assert "ABORTED: torque streamer lost" in watchdog_log
+    bag = _bag(run_dir)
+    assert list(bag[topics.EFFORT_COMMANDS][-1].data) == [0.0, 0.0]
+    assert commands.received[-1][1] == [0.0, 0.0]
+    results = bag[topics.TRIAL_RESULT]
+    assert results and results[-1].aborted and "torque streamer lost" in results[-1].abort_reason
+    assert [r.trial_index for r in results] == list(range(len(results)))
+    assert not any(r.aborted for r in results[:-1])
+    applied = int(results[-1].abort_reason.split("applied ")[1].split(" of")[0])
+    assert 30 <= applied <= 200  # what was streamed before the kill is kept
+    fault_log.record(
+        "01_trial_manager_killed", "trial manager SIGKILLed mid-trial (realtime)",
+        "watchdog: DDS liveliness of the command publisher lost (lease 0.5 s)",
+        "watchdog publishes zero torque and the cut trial as aborted; experiment exit 1",
+        round(time_to_zero, 3),
+        f"bag opens; {len(results) - 1} completed trials and the aborted one ({applied} samples)")
