@@ -23,7 +23,8 @@ from std_msgs.msg import Float64MultiArray
 import fault_log
 from aimole_ros import topics
 from aimole_ros.experiment import experiment_environment
-from ros_harness import Probe
+from aimole_ros.conversions import input_trajectory_to_msg
+from ros_harness import NodeProcesses, Probe
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -73,8 +74,13 @@ def _start_experiment(run_dir: Path, *arguments: str) -> subprocess.Popen:
 
 def _bag(run_dir: Path) -> dict[str, list]:
     """Decoded messages per topic of the run's bag (rosbags must open it)."""
+    return _bag_dir(run_dir / "bag")
+
+
+def _bag_dir(bag_dir: Path) -> dict[str, list]:
+    """Decoded messages per topic of a bag (rosbags must open it)."""
     messages: dict[str, list] = {}
-    with AnyReader([run_dir / "bag"]) as reader:
+    with AnyReader([bag_dir]) as reader:
         for connection, _, raw in reader.messages():
             messages.setdefault(connection.topic, []).append(reader.deserialize(raw, connection.msgtype))
     return messages
@@ -115,5 +121,43 @@ def test_trial_manager_killed_mid_trial_ends_at_zero_torque_with_an_aborted_reco
         "01_trial_manager_killed", "trial manager SIGKILLed mid-trial (realtime)",
         "watchdog: DDS liveliness of the command publisher lost (lease 0.5 s)",
         "watchdog publishes zero torque and the cut trial as aborted; experiment exit 1",
+        round(time_to_zero, 3),
+        f"bag opens; {len(results) - 1} completed trials and the aborted one ({applied} samples)")
+
+
+def test_simulator_killed_mid_trial_realtime_aborts_on_the_stale_state(tmp_path):
+    """Nodes started directly (as the launch file does); the arm's driver dies mid-trial."""
+    bag_dir = tmp_path / "bag"
+    with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
+        commands = Commands(probe)
+        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
+        sim = nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="realtime")
+        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
+        nodes.start_node("watchdog", "aimole_ros.watchdog_node")
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                         references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
+                         timing="realtime", recorder_node="recorder")
+        assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
+        killed_at = time.monotonic()
+        sim.send_signal(signal.SIGKILL)
+        assert nodes.wait("trial_manager", 30.0) == 1
+        assert probe.spin_until(lambda: commands.first_zero_after(killed_at) is not None, 10.0)
+        time_to_zero = commands.first_zero_after(killed_at) - killed_at
+        log = nodes.log("trial_manager")
+        assert "ABORTED: stale joint state" in log and "zero torque commanded" in log
+        nodes.processes["recorder"].send_signal(signal.SIGINT)
+        assert nodes.wait("recorder", 30.0) == 0
+    assert commands.received[-1][1] == [0.0, 0.0]
+    bag = _bag_dir(bag_dir)
+    assert list(bag[topics.EFFORT_COMMANDS][-1].data) == [0.0, 0.0]
+    results = bag[topics.TRIAL_RESULT]
+    assert results[-1].aborted and results[-1].abort_reason.startswith("stale joint state")
+    assert not any(r.aborted for r in results[:-1])
+    applied = int(results[-1].abort_reason.split("applied ")[1].split(" of")[0])
+    assert 30 <= applied < 200  # the rest of the trial was not streamed blind
+    fault_log.record(
+        "02_simulator_killed", "simulator (arm driver) SIGKILLed mid-trial (realtime, nodes started directly)",
+        "trial manager: no joint state newer than the previous tick's within 3 samples",
+        "zero torque, trial published as aborted (stale joint state); trial manager exit 1",
         round(time_to_zero, 3),
         f"bag opens; {len(results) - 1} completed trials and the aborted one ({applied} samples)")

@@ -347,3 +347,15 @@ def test_silent_robot_makes_the_trial_manager_abort(tmp_path):
     trial = trial_result_from_msg(results[0], JOINTS, STATES)
     assert trial.aborted and trial.abort_reason.startswith("robot silent")
     assert "ABORTED: robot silent" in nodes.log("trial_manager")
+
+
+def test_a_realtime_tick_needs_a_state_newer_than_the_last_one_used():
+    from aimole_ros.freshness import newest_fresh, stale_reason
+
+    assert newest_fresh([], None) is None
+    assert newest_fresh([5], None) == 0
+    assert newest_fresh([5, 7], 5) == 1
+    assert newest_fresh([5, 7], 7) is None  # the same state again: stale
+    assert newest_fresh([5, 7, 6], 6) is None  # a stamp that went back is not fresh either
+    reason = stale_reason(42, 1_500_000_000, 0.03)
+    assert reason.startswith("stale joint state") and "sample 42" in reason and "1.500 s" in reason

@@ -16,7 +16,8 @@ For every reference (parameter ``references``) it publishes the reference on
 
 Safety (:mod:`aimole_ros.safety`): an input above the torque limits, a joint outside its range,
 a tracking error above the reference's excursion plus ``tracking_error_margin``, a non-finite state, a robot silent for
-``robot_timeout`` or a learner silent for ``learner_timeout`` (or gone from the graph) ends the
+``robot_timeout``, in realtime timing a tick without a joint state newer than the previous tick's
+within ``stale_state_limit`` samples (:mod:`aimole_ros.freshness`), or a learner silent for ``learner_timeout`` (or gone from the graph) ends the
 trial: zero torque is commanded, the reason is logged and sent as ``TrialResult.abort_reason``
 (what was applied and measured is kept, later samples are padded as that reason says), and the
 experiment stops with exit code 1 so that an operator looks at the rig before it moves again.
@@ -48,6 +49,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from aimole_ros import topics
+from aimole_ros.freshness import newest_fresh, stale_reason
 from aimole_ros.conversions import (InputTrajectoryData, MessageError, Reference, TrialData,
                                     effort_command_msg, input_trajectory_from_msg,
                                     joint_state_names, joint_state_sample, reference_to_msg,
@@ -100,6 +102,8 @@ class TrialManagerNode(Node):
         self._recorder_node = values["recorder_node"]
 
         self._received_states: list[np.ndarray] = []  # joint states since the last reset
+        self._received_stamps: list[int] = []  # their header stamps [ns]
+        self._stale_limit = int(values["stale_state_limit"])
         self._inputs: dict[tuple[str, int], InputTrajectoryData] = {}
         self._progress: set[tuple[str, int]] = set()
         self._bounds: np.ndarray | None = None  # tracking-error bounds of the running trial
@@ -124,6 +128,7 @@ class TrialManagerNode(Node):
             return
         # A non-finite state is kept: inside a trial it is a safety event the trial must see.
         self._received_states.append(state)
+        self._received_stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
 
     def _on_input(self, msg: InputTrajectory) -> None:
         try:
@@ -227,6 +232,7 @@ class TrialManagerNode(Node):
     def _reset_arm(self) -> np.ndarray:
         """Reset (home) the arm and return its initial state."""
         self._received_states.clear()
+        self._received_stamps.clear()
         future = self._reset_client.call_async(Trigger.Request())
         if not self._spin_until(future.done, self._robot_timeout) or future.result() is None:
             raise TrialAborted(f"robot silent: reset service gave no answer within {self._robot_timeout} s")
@@ -284,25 +290,24 @@ class TrialManagerNode(Node):
     def _stream(self, reference: Reference, inputs: np.ndarray, applied: list, measured: list) -> None:
         """Lockstep: wait for the state answering each command; realtime: sample at each tick."""
         start = time.monotonic()
-        last_count, last_time = len(self._received_states), start
+        used_stamp = self._received_stamps[-1] if self._received_stamps else None
         for n, torque in enumerate(inputs):
             before = len(self._received_states)
             self._command_pub.publish(effort_command_msg(torque))
             applied.append(torque)
-            silent = f"robot silent: no joint state for {self._robot_timeout} s at sample {n + 1}"
             if self._timing == "lockstep":
                 if not self._spin_until(lambda: len(self._received_states) > before, self._robot_timeout):
-                    raise TrialAborted(silent)
+                    raise TrialAborted(f"robot silent: no joint state for {self._robot_timeout} s "
+                                       f"at sample {n + 1}")
                 state = self._received_states[before]
             else:
                 tick = start + (n + 1) * self._sample_time
                 while (now := time.monotonic()) < tick:  # wake at the tick, not a poll period later
                     self._executor.spin_once(timeout_sec=tick - now)
-                if len(self._received_states) > last_count:
-                    last_count, last_time = len(self._received_states), now
-                elif now - last_time > self._robot_timeout:
-                    raise TrialAborted(silent)
-                state = self._received_states[-1]
+                waited = self._stale_limit * self._sample_time  # each tick needs a fresh state
+                if not self._spin_until(lambda: newest_fresh(self._received_stamps, used_stamp) is not None, waited):
+                    raise TrialAborted(stale_reason(n + 1, used_stamp, waited))
+                state, used_stamp = self._received_states[-1], self._received_stamps[-1]
             measured.append(state)
             self._raise_if_unsafe(n + 1, state, reference.positions[n])
 

@@ -29,6 +29,8 @@ PARAMETERS = (
     Param("joint_upper_limits", list(_ARM.joint_upper), "allowed joint range, high end [rad]"),
     Param("tracking_error_margin", 0.5, "tolerated beyond the reference's excursion [rad]", 1e-6),
     Param("robot_timeout", 2.0, "longest silence of the arm (joint states, reset) [s]", 0.01),
+    Param("stale_state_limit", 3, "realtime: sample periods after a tick within which a joint "
+          "state newer than the previous tick's must arrive", 1),
     Param("learner_timeout", 600.0, "longest wait for an input trajectory [s]; a killed learner "
           "is noticed sooner, when DDS drops its publisher", 0.01),
     Param("startup_timeout", 30.0, "longest wait for the peers before the first trial [s]", 0.0),

@@ -25,6 +25,7 @@ trial_manager:
     joint_upper_limits: [2.2166, 2.3736]
     tracking_error_margin: 0.5     # abort when a joint is this much further off than the motion spans
     robot_timeout: 2.0
+    stale_state_limit: 3           # realtime: each tick needs a newer joint state within 3 samples
     learner_timeout: 600.0          # a GP update can take minutes on a small PC; a dead learner
                                    # is noticed sooner (its publisher leaves the graph, ~20 s)
     startup_timeout: 30.0
