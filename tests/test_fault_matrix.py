@@ -16,14 +16,18 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
+from aimole_msgs.msg import InputTrajectory, TrialResult
 from rosbags.highlevel import AnyReader
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 import fault_log
 from aimole_ros import topics
 from aimole_ros.experiment import experiment_environment
-from aimole_ros.conversions import input_trajectory_to_msg
+from aimole_ros.conversions import InputTrajectoryData, input_trajectory_to_msg
 from ros_harness import NodeProcesses, Probe
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
@@ -161,3 +165,96 @@ def test_simulator_killed_mid_trial_realtime_aborts_on_the_stale_state(tmp_path)
         "zero torque, trial published as aborted (stale joint state); trial manager exit 1",
         round(time_to_zero, 3),
         f"bag opens; {len(results) - 1} completed trials and the aborted one ({applied} samples)")
+
+
+def test_foreign_publisher_on_the_command_topic_aborts_the_trial_naming_it(tmp_path):
+    bag_dir = tmp_path / "bag"
+    with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe, Probe("intruder") as intruder:
+        commands = Commands(probe)
+        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="realtime")
+        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                         references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
+                         timing="realtime", recorder_node="recorder")
+        assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
+        # a second node that commands [1e6, 1e6] N m: ten commands, one per joint state it sees
+        foreign = intruder.publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
+        sent: list[float] = []
+
+        def shove(_: JointState) -> None:
+            if len(sent) < 10 and foreign.get_subscription_count() > 0:
+                foreign.publish(Float64MultiArray(data=[1e6, 1e6]))
+                sent.append(time.monotonic())
+
+        intruder.node.create_subscription(JointState, topics.JOINT_STATES, shove, topics.STREAM_QOS)
+        assert intruder.spin_until(lambda: len(sent) == 10, 30.0)
+        assert nodes.wait("trial_manager", 30.0) == 1
+        assert probe.spin_until(lambda: commands.first_zero_after(sent[0]) is not None, 10.0)
+        time_to_zero = commands.first_zero_after(sent[0]) - sent[0]
+        log = nodes.log("trial_manager")
+        assert "ABORTED: foreign publisher on /effort_controller/commands: /intruder" in log
+        nodes.processes["recorder"].send_signal(signal.SIGINT)
+        assert nodes.wait("recorder", 30.0) == 0
+    assert commands.received[-1][1] == [0.0, 0.0]
+    bag = _bag_dir(bag_dir)
+    assert list(bag[topics.EFFORT_COMMANDS][-1].data) == [0.0, 0.0]
+    results = bag[topics.TRIAL_RESULT]
+    assert results[-1].aborted and "/intruder" in results[-1].abort_reason
+    assert not any(r.aborted for r in results[:-1])
+    fault_log.record(
+        "03_foreign_commands", "a second node publishes [1e6, 1e6] N m on the command topic mid-trial",
+        "trial manager: a publisher on the command topic that is not itself or the watchdog (graph)",
+        "zero torque, trial aborted naming the node (/intruder); trial manager exit 1",
+        round(time_to_zero, 3),
+        f"bag opens; {len(results) - 1} completed trials and the aborted one")
+
+
+def test_forged_input_trajectories_are_ignored_and_the_learner_s_are_run(tmp_path):
+    bag_dir = tmp_path / "bag"
+    experiment_id = "fault-test-id"
+    with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe, Probe("forger") as forger:
+        inputs = probe.record(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_READER_QOS)
+        results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
+        references = probe.record(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
+        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
+        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3,
+                         experiment_id=experiment_id)
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                         references=["workspace_sweep"], trials_per_reference=3, duration=0.5,
+                         experiment_id=experiment_id, recorder_node="recorder")
+        assert probe.spin_until(lambda: len(references) == 1, 60.0), nodes.log("trial_manager")
+        name = references[0].header.frame_id
+        forged = {  # each from its own latched publisher
+            "future trial, id copied": (experiment_id, 2, np.tile([59.0, 24.0], (50, 1))),
+            "awaited trial, id copied, 1e6 N m": (experiment_id, 0, np.full((50, 2), 1e6)),
+            "awaited trial, no id": ("", 0, np.tile([59.0, 24.0], (50, 1))),
+        }
+        publishers = []
+        for frame_id, index, torques in forged.values():
+            publisher = forger.publisher(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_QOS)
+            msg = input_trajectory_to_msg(InputTrajectoryData(index, name, ("joint1", "joint2"),
+                                                              0.01, torques, "forged", 0))
+            msg.header.frame_id = frame_id
+            publisher.publish(msg)
+            publishers.append(publisher)
+        assert probe.spin_until(lambda: len(results) == 3, 120.0), nodes.log("trial_manager")
+        assert nodes.wait("trial_manager", 60.0) == 0, nodes.log("trial_manager")
+        log = nodes.log("trial_manager")
+        nodes.processes["recorder"].send_signal(signal.SIGINT)
+        assert nodes.wait("recorder", 30.0) == 0
+    assert log.count("ignored input trajectory") >= len(forged), log
+    assert "out of sequence" in log and "exceeds the limit" in log and "not this experiment's" in log
+    learned = {m.trial_index: np.array(m.data) for m in inputs if m.header.frame_id == experiment_id
+               and m.mode != "forged"}
+    for result in results:  # every trial ran the learner's input, none a forged one
+        assert not result.aborted
+        np.testing.assert_array_equal(np.array(result.input), learned[result.trial_index])
+    bag = _bag_dir(bag_dir)
+    assert len(bag[topics.TRIAL_RESULT]) == 3
+    fault_log.record(
+        "04_forged_inputs", "input trajectories from another node: a future trial, 1e6 N m, no id",
+        "trial manager: experiment id in header.frame_id, the awaited trial only, torque limits",
+        "ignored with a warning each; the experiment runs on, exit 0",
+        None, "bag opens; all 3 trials, each with the learner's input")

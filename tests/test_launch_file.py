@@ -45,8 +45,8 @@ def launch_nodes() -> list[dict[str, object]]:
             inline = {}
             parameters = call.keywords[[k.arg for k in call.keywords].index("parameters")].value
             for item in parameters.elts:
-                if isinstance(item, ast.Dict):
-                    inline.update(ast.literal_eval(item))
+                if isinstance(item, ast.Dict):  # names only: a value may be a launch argument
+                    inline.update({ast.literal_eval(key): value for key, value in zip(item.keys, item.values)})
             keywords["inline_parameters"] = inline
             nodes.append(keywords)
     return nodes

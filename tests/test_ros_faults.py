@@ -359,3 +359,24 @@ def test_a_realtime_tick_needs_a_state_newer_than_the_last_one_used():
     assert newest_fresh([5, 7, 6], 6) is None  # a stamp that went back is not fresh either
     reason = stale_reason(42, 1_500_000_000, 0.03)
     assert reason.startswith("stale joint state") and "sample 42" in reason and "1.500 s" in reason
+
+
+def test_the_graph_guard_names_intruders_forgers_and_a_second_experiment():
+    from aimole_ros.guard import foreign_nodes, input_refusal, intruder_reason, other_experiment
+
+    publishers = [("trial_manager", "/"), ("watchdog", "/"), ("intruder", "/"), ("x", "/rig2")]
+    assert foreign_nodes(publishers, ["trial_manager", "watchdog"]) == ["/intruder", "/rig2/x"]
+    assert foreign_nodes(publishers[:2], ["trial_manager", "watchdog"]) == []
+    assert "/intruder" in intruder_reason("/effort_controller/commands", ["/intruder"])
+    key = ("sweep", 1)
+    assert input_refusal("id", "id", key, key) is None
+    assert input_refusal("", "", key, key) is None  # no id set: only the sequence is checked
+    assert "not this experiment's" in input_refusal("other", "id", key, key)
+    assert "out of sequence" in input_refusal("id", "id", ("sweep", 2), key)
+    assert "out of sequence" in input_refusal("id", "id", key, None)
+    own = ("trial_manager", "/")
+    alone = [own, ("learner", "/"), ("recorder", "/")]
+    assert other_experiment(alone, own, "learner", [("learner", "/")]) is None
+    assert "another trial manager" in other_experiment(alone + [own], own, "learner", [])
+    two_learners = [("learner", "/"), ("learner", "/")]
+    assert "2 learners" in other_experiment(alone, own, "learner", two_learners)

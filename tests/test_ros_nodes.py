@@ -112,8 +112,12 @@ def test_learner_node_answers_like_aimole_offline(tmp_path):
         assert nodes.processes["learner"].poll() is None
 
 
-def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", **manager_parameters):
-    """Sim + trial manager, the probe playing the learner; returns (exit code, probe records, log)."""
+def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", refused=None,
+                 **manager_parameters):
+    """Sim + trial manager, the probe playing the learner; returns (exit code, probe records, log).
+
+    ``refused``: an input for trial 0 sent first, which the trial manager must ignore.
+    """
     with NodeProcesses(tmp_path) as nodes, Probe("fake_learner") as probe:
         nodes.start_node("scara_sim", "sim_scara.scara_sim_node", noise_std=0.0, mode=timing)
         references = probe.record(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
@@ -127,6 +131,12 @@ def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", **manag
         )
         assert probe.spin_until(lambda: len(references) >= 1, 30.0), nodes.log("trial_manager")
         reference = reference_from_msg(references[0], JOINTS)
+        if refused is not None:
+            wait_for_subscriber(probe, input_pub)
+            input_pub.publish(input_trajectory_to_msg(
+                InputTrajectoryData(0, reference.name, JOINTS, SAMPLE_TIME, refused, "test", 0)))
+            assert probe.spin_until(lambda: "ignored input trajectory" in nodes.log("trial_manager"),
+                                    30.0), nodes.log("trial_manager")
         for index, inputs in enumerate(inputs_for_trials):
             input_pub.publish(input_trajectory_to_msg(
                 InputTrajectoryData(index, reference.name, JOINTS, SAMPLE_TIME, inputs, "test", 0)
@@ -190,12 +200,16 @@ def test_trial_manager_aborts_an_unsafe_trial_with_zero_torque(tmp_path):
     assert len(results) == 1  # the experiment stopped
 
 
-def test_trial_manager_refuses_an_input_above_the_torque_limit(tmp_path):
+def test_trial_manager_ignores_an_input_above_the_torque_limit_and_runs_the_next(tmp_path):
     count = int(round(DURATION / SAMPLE_TIME))
-    too_strong = _smooth_input(2.0, count)
+    good = _smooth_input(2.0, count)
+    too_strong = good.copy()
     too_strong[10, 1] = 30.0  # joint 2 can deliver 25 N m
-    code, reference, results, commands, log = _run_manager(tmp_path, [too_strong], trials=1)
-    assert code == 1
+    code, reference, results, commands, log = _run_manager(tmp_path, [good], trials=1, refused=too_strong)
+    assert code == 0, log
+    assert "ignored input trajectory" in log and "exceeds the limit" in log and "joint2" in log
+    assert len(results) == 1
     trial = trial_result_from_msg(results[0], JOINTS, STATES)
-    assert trial.aborted and "exceeds the limit" in trial.abort_reason and "joint2" in trial.abort_reason
-    assert all(list(c.data) == [0.0, 0.0] for c in commands)  # nothing but zero torque was sent
+    assert not trial.aborted
+    np.testing.assert_array_equal(trial.inputs, good)  # the refused one was never applied
+    assert not any(np.array_equal(c.data, too_strong[10]) for c in commands)

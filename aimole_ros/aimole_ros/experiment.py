@@ -28,6 +28,7 @@ import signal
 import subprocess
 import sys
 import time
+import uuid
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
@@ -124,18 +125,23 @@ class ExperimentSettings:
     mode: str = ""
     output: Path = field(default_factory=lambda: Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"))
     parameter_file: Path = field(default_factory=default_parameter_file)
+    experiment_id: str = field(default_factory=lambda: uuid.uuid4().hex)
 
     def node_arguments(self, name: str, bag_dir: Path) -> list[str]:
         """``--ros-args`` of one node: the parameter file, then this run's overrides."""
         overrides: dict[str, str] = {}
         if name == "learner":
             overrides = {"seed": str(self.seed), "mode": self.mode or "''",
-                         "trials_per_reference": str(self.trials)}
+                         "trials_per_reference": str(self.trials),
+                         "experiment_id": self.experiment_id}
         elif name == "trial_manager":
             overrides = {"trials_per_reference": str(self.trials), "duration": repr(float(self.duration)),
-                         "timing": self.timing, "recorder_node": "recorder"}
+                         "timing": self.timing, "recorder_node": "recorder",
+                         "experiment_id": self.experiment_id}
             if self.references:
                 overrides["references"] = "[" + ",".join(self.references) + "]"
+        elif name == "watchdog":
+            overrides = {"experiment_id": self.experiment_id}
         elif name == "recorder":
             overrides = {"bag_dir": str(bag_dir)}
         elif name == "scara_sim":

@@ -7,6 +7,8 @@ Topics (names and QoS in :mod:`aimole_ros.topics`):
   new name starts a fresh ``AIMOLE`` and answers with the input for trial 0;
 * subscribes ``/aimole/trial_result`` (``aimole_msgs/TrialResult``): observed, then answered
   with ``/aimole/progress`` and the next ``/aimole/input_trajectory``;
+* every input trajectory carries the ``experiment_id`` parameter in ``header.frame_id``, by
+  which the trial manager tells this learner's inputs from anybody else's;
 * publishes ``/aimole/learner_config`` once (JSON of mode, seed and torque limits) so that a
   bag holds everything an offline re-run needs.
 
@@ -48,6 +50,8 @@ PARAMETERS = (
           kind=Parameter.Type.DOUBLE_ARRAY),
     Param("link_lengths", None, "link lengths [m] for the needle-tip error; unset: the task's "
           "arm", kind=Parameter.Type.DOUBLE_ARRAY),
+    Param("experiment_id", "", "id written to every input trajectory (header.frame_id) so that "
+          "the trial manager knows them from this learner"),
     Param("trials_per_reference", 0, "observed trials after which a reference is done (no "
           "further input); 0 for no limit", 0),
 )
@@ -109,6 +113,7 @@ class LearnerNode(Node):
         lengths = values["link_lengths"]
         self._arm = ArmSpec(link_lengths=tuple(lengths)) if lengths else ArmSpec()
         self._trials_per_reference = int(values["trials_per_reference"])
+        self._experiment_id = values["experiment_id"]
         self._reference: Reference | None = None
         self._learner: AIMOLE | None = None
         self._pending_input: InputTrajectoryData | None = None
@@ -187,8 +192,9 @@ class LearnerNode(Node):
         self._pending_input = InputTrajectoryData(
             trial_index, self._reference.name, self._joint_names, self._reference.sample_time,
             inputs, self._learner.mode, PHASE_CODES[self._learner.phase])
-        self._input_pub.publish(input_trajectory_to_msg(self._pending_input,
-                                                        self.get_clock().now().to_msg()))
+        msg = input_trajectory_to_msg(self._pending_input, self.get_clock().now().to_msg())
+        msg.header.frame_id = self._experiment_id
+        self._input_pub.publish(msg)
 
 
 def main(args: list[str] | None = None) -> None:

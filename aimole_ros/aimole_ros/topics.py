@@ -33,6 +33,9 @@ def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:
 
 STREAM_QOS = _reliable(1000, DurabilityPolicy.VOLATILE)
 LATCHED_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
+#: Subscription side of a latched topic with several publishers: each publisher keeps its
+#: latest sample, the reader a queue, so that one publisher's samples cannot overwrite another's.
+LATCHED_READER_QOS = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
 RESULT_QOS = _reliable(10, DurabilityPolicy.VOLATILE)
 PROGRESS_QOS = _reliable(100, DurabilityPolicy.VOLATILE)
 #: Torque commands: the stream's QoS with an automatic liveliness lease, so that a subscriber

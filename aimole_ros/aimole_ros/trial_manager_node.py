@@ -26,8 +26,15 @@ Before the first trial it waits until the simulator/arm, the learner and (if
 ``recorder_node`` is set) the recorder are matched, because DDS discovery is not instant and a
 publisher's first messages would otherwise be lost.
 
+Trust (:mod:`aimole_ros.guard`): a publisher on the command topic other than the trial manager
+and ``command_peers`` aborts the trial, naming the node; an input trajectory is used only when
+it carries ``experiment_id`` (if set) and is for the trial being waited for, and within the
+torque limits, otherwise it is ignored with a warning; a second trial manager or learner on the
+graph (another experiment in the same ROS domain) stops the experiment before it starts.
+
 Exit code of :func:`main`: 0 all trials done, 1 a trial was aborted (or the node was
-interrupted), 2 the peers never appeared, 3 a parameter is invalid.
+interrupted), 2 the peers never appeared, 3 a parameter is invalid, 4 another experiment is on
+the graph.
 """
 
 from __future__ import annotations
@@ -50,6 +57,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from aimole_ros import topics
 from aimole_ros.freshness import newest_fresh, stale_reason
+from aimole_ros.guard import foreign_nodes, input_refusal, intruder_reason, other_experiment
 from aimole_ros.conversions import (InputTrajectoryData, MessageError, Reference, TrialData,
                                     effort_command_msg, input_trajectory_from_msg,
                                     joint_state_names, joint_state_sample, reference_to_msg,
@@ -66,6 +74,7 @@ EXIT_DONE = 0
 EXIT_ABORTED = 1
 EXIT_NO_PEERS = 2
 EXIT_BAD_PARAMETERS = 3
+EXIT_OTHER_EXPERIMENT = 4
 
 # How long the learner may be absent from the graph before it counts as gone [s]: a short
 # gap is discovery noise, a longer one a dead process.
@@ -74,6 +83,10 @@ _LEARNER_GONE_GRACE_S = 2.0
 
 class TrialAborted(Exception):
     """A trial ended for safety; the message is the reason."""
+
+
+class IntruderAborted(TrialAborted):
+    """A trial ended because another node publishes on the command topic."""
 
 
 class TrialManagerNode(Node):
@@ -100,6 +113,10 @@ class TrialManagerNode(Node):
         self._learner_timeout = float(values["learner_timeout"])
         self._startup_timeout = float(values["startup_timeout"])
         self._recorder_node = values["recorder_node"]
+        self._experiment_id = values["experiment_id"]
+        self._learner_node = values["learner_node"]
+        self._command_peers = (NODE_NAME, *values["command_peers"])
+        self._awaiting: tuple[str, int] | None = None  # the trial an input is waited for
 
         self._received_states: list[np.ndarray] = []  # joint states since the last reset
         self._received_stamps: list[int] = []  # their header stamps [ns]
@@ -113,8 +130,9 @@ class TrialManagerNode(Node):
         self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
         self._state_sub = self.create_subscription(JointState, topics.JOINT_STATES,
                                                    self._on_joint_state, topics.STREAM_QOS)
+        # A deep reader queue: inputs from other publishers must not overwrite the learner's.
         self._input_sub = self.create_subscription(InputTrajectory, topics.INPUT_TRAJECTORY,
-                                                   self._on_input, topics.LATCHED_QOS)
+                                                   self._on_input, topics.LATCHED_READER_QOS)
         self.create_subscription(LearningProgress, topics.PROGRESS, self._on_progress, topics.PROGRESS_QOS)
         self._reset_client = self.create_client(Trigger, values["reset_service"])
         self._executor = SingleThreadedExecutor()
@@ -137,7 +155,13 @@ class TrialManagerNode(Node):
         except MessageError as error:
             self.get_logger().error(f"rejected input trajectory: {error}")
             return
-        self._inputs[(data.reference_name, data.trial_index)] = data
+        key = (data.reference_name, data.trial_index)
+        refusal = (self._limits.check_inputs(np.array(data.inputs))
+                   or input_refusal(msg.header.frame_id, self._experiment_id, key, self._awaiting))
+        if refusal is not None:
+            self.get_logger().warning(f"ignored input trajectory: {refusal}")
+            return
+        self._inputs[key] = data
 
     def _on_progress(self, msg: LearningProgress) -> None:
         self._progress.add((msg.reference_name, int(msg.trial_index)))
@@ -178,6 +202,32 @@ class TrialManagerNode(Node):
                 return what
         return None
 
+    def other_experiment(self) -> str | None:
+        """Why not to start: another experiment's nodes on the graph (None: this one is alone)."""
+        publishers = [(p.node_name, p.node_namespace)
+                      for p in self.get_publishers_info_by_topic(topics.INPUT_TRAJECTORY)]
+        return other_experiment(self.get_node_names_and_namespaces(),
+                                (self.get_name(), self.get_namespace()), self._learner_node,
+                                publishers)
+
+    def _intruders(self) -> list[str]:
+        return foreign_nodes([(p.node_name, p.node_namespace) for p in
+                              self.get_publishers_info_by_topic(topics.EFFORT_COMMANDS)],
+                             self._command_peers)
+
+    def _raise_if_intruder(self) -> None:
+        intruders = self._intruders()
+        if intruders:
+            raise IntruderAborted(intruder_reason(topics.EFFORT_COMMANDS, intruders))
+
+    def _hold_zero_against_intruders(self) -> None:
+        """Keep commanding zero at the sample rate while an intruder is on the graph, at most
+        ``robot_timeout``: the arm holds the last command it got, and that must be ours."""
+        deadline = time.monotonic() + self._robot_timeout
+        while self._intruders() and time.monotonic() < deadline:
+            self.command_zero()
+            self.spin_for(self._sample_time)
+
     def _recorder_subscribed(self) -> bool:
         """True once the recorder node subscribes to every topic of the experiment."""
         for topic in topics.EXPERIMENT_TOPICS:
@@ -192,6 +242,16 @@ class TrialManagerNode(Node):
         if missing is not None:
             self.get_logger().error(f"no {missing} after {self._startup_timeout} s: not starting")
             return EXIT_NO_PEERS
+        # A killed process stays on the graph until DDS drops it (~20 s): wait that out first.
+        conflict: list[str | None] = [None]
+
+        def alone() -> bool:
+            conflict[0] = self.other_experiment()
+            return conflict[0] is None
+
+        if not self._spin_until(alone, self._startup_timeout):
+            self.get_logger().error(f"{conflict[0]}: not starting")
+            return EXIT_OTHER_EXPERIMENT
         self.get_logger().info(f"starting {self._trials} trials x "
                                f"{[ref.name for ref in self._references]} ({self._timing})")
         for reference in self._references:
@@ -213,7 +273,7 @@ class TrialManagerNode(Node):
 
     def _wait_for_input(self, reference: Reference, trial_index: int) -> InputTrajectoryData:
         """The learner's input for this trial; :class:`TrialAborted` if it is silent or gone."""
-        key = (reference.name, trial_index)
+        key = self._awaiting = (reference.name, trial_index)
         deadline = time.monotonic() + self._learner_timeout
         absent_since: float | None = None
         while key not in self._inputs:
@@ -227,6 +287,7 @@ class TrialManagerNode(Node):
             else:
                 absent_since = None
             self._executor.spin_once(timeout_sec=0.05)
+        self._awaiting = None
         return self._inputs.pop(key)
 
     def _reset_arm(self) -> np.ndarray:
@@ -259,10 +320,8 @@ class TrialManagerNode(Node):
         applied: list[np.ndarray] = []
         measured: list[np.ndarray] = []
         try:
-            inputs = np.array(self._wait_for_input(reference, trial_index).inputs)
-            reason = self._limits.check_inputs(inputs)
-            if reason is not None:
-                raise TrialAborted(reason)
+            inputs = np.array(self._wait_for_input(reference, trial_index).inputs)  # within limits
+            self._raise_if_intruder()
             initial = self._reset_arm()
             measured.append(initial)
             self._raise_if_unsafe(0, initial)
@@ -270,6 +329,8 @@ class TrialManagerNode(Node):
             self._stream(reference, inputs, applied, measured)
         except (TrialAborted, KeyboardInterrupt) as abort:
             self.command_zero()
+            if isinstance(abort, IntruderAborted):
+                self._hold_zero_against_intruders()
             cause = "interrupted (SIGINT/SIGTERM)" if isinstance(abort, KeyboardInterrupt) else str(abort)
             reason = (f"{cause}; applied {len(applied)} of {count} input samples and measured "
                       f"{len(measured)} of {count + 1} states, the rest padded with zero torque "
@@ -310,6 +371,7 @@ class TrialManagerNode(Node):
                 state, used_stamp = self._received_states[-1], self._received_stamps[-1]
             measured.append(state)
             self._raise_if_unsafe(n + 1, state, reference.positions[n])
+            self._raise_if_intruder()
 
     def _publish_result(self, reference: Reference, trial_index: int, applied: list, measured: list, reason: str) -> None:
         # A completed trial is complete and finite: padding changes only an aborted one.

@@ -36,6 +36,11 @@ PARAMETERS = (
     Param("startup_timeout", 30.0, "longest wait for the peers before the first trial [s]", 0.0),
     Param("reset_service", topics.RESET_SERVICE, "std_srvs/Trigger that homes the arm"),
     Param("recorder_node", "", "node that must record every topic first (empty: do not wait)"),
+    Param("experiment_id", "", "id the learner's inputs must carry (its experiment_id); empty: "
+          "not checked"),
+    Param("learner_node", "learner", "name of the learner node of this experiment"),
+    Param("command_peers", ["watchdog"], "nodes besides the trial manager that may publish on "
+          "the command topic", kind=_STRINGS),
 )
 
 

@@ -4,8 +4,8 @@ A separate, minimal process that holds no learning state. It subscribes to
 ``/effort_controller/commands`` asking for an automatic-liveliness lease of
 ``liveliness_lease`` seconds; the trial manager's command publisher offers a shorter one
 (:data:`aimole_ros.topics.COMMAND_QOS`), so DDS reports the death of the streaming process (a
-SIGKILL, a crash, a frozen machine's lost heartbeat) as a liveliness change within the lease,
-without any polling. If the last command on the topic was a non-zero torque at that moment, the
+SIGKILL, a crash, a frozen machine's lost heartbeat) as a liveliness change within the lease (or
+as the publisher's unmatching, if DDS notices the dead process first), without any polling. If the last command on the topic was a non-zero torque at that moment, the
 watchdog
 
 1. publishes zero torque on ``/effort_controller/commands``;
@@ -27,7 +27,8 @@ from __future__ import annotations
 import numpy as np
 from aimole_msgs.msg import InputTrajectory, TrialResult
 from rclpy.duration import Duration
-from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
+from rclpy.event_handler import (QoSLivelinessChangedInfo, QoSSubscriptionMatchedInfo,
+                                 SubscriptionEventCallbacks)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import LivelinessPolicy, QoSProfile
@@ -46,6 +47,8 @@ NODE_NAME = "watchdog"
 PARAMETERS = (
     Param("joint_names", list(JOINT_NAMES), "joints, in the effort controller's command order",
           kind=Parameter.Type.STRING_ARRAY),
+    Param("experiment_id", "", "follow only input trajectories that carry this id (as the "
+          "trial manager does); empty: all"),
     Param("liveliness_lease", 0.5, "longest silence of the torque streamer's DDS liveliness "
           f"before it counts as dead [s] (at least its offer, {topics.COMMAND_LEASE_S} s)",
           topics.COMMAND_LEASE_S, 60.0),
@@ -78,6 +81,7 @@ class WatchdogNode(Node):
         super().__init__(NODE_NAME)
         values = declare_parameters(self, PARAMETERS)
         self._trial = TrialInProgress(tuple(values["joint_names"]))
+        self._experiment_id = values["experiment_id"]
         self._command_pub = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS,
                                                   topics.COMMAND_QOS)
         self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT,
@@ -85,10 +89,11 @@ class WatchdogNode(Node):
         self.create_subscription(
             Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command,
             watch_qos(float(values["liveliness_lease"])),
-            event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_liveliness))
+            event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_liveliness,
+                                                       matched=self._on_matched))
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, topics.STREAM_QOS)
         self.create_subscription(InputTrajectory, topics.INPUT_TRAJECTORY, self._on_input,
-                                 topics.LATCHED_QOS)
+                                 topics.LATCHED_READER_QOS)
         self.create_subscription(TrialResult, topics.TRIAL_RESULT, self._on_result,
                                  topics.RESULT_QOS)
         self.get_logger().info(f"watching {topics.EFFORT_COMMANDS} (liveliness lease "
@@ -104,6 +109,8 @@ class WatchdogNode(Node):
             pass  # the trial manager rejects and logs it
 
     def _on_input(self, msg: InputTrajectory) -> None:
+        if self._experiment_id and msg.header.frame_id != self._experiment_id:
+            return  # not this experiment's learner: the trial manager ignores it too
         try:
             self._trial.on_input(input_trajectory_from_msg(msg, self._trial.joint_names))
         except MessageError:
@@ -113,8 +120,17 @@ class WatchdogNode(Node):
         self._trial.on_result(msg.reference_name, msg.trial_index)
 
     def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
-        if info.alive_count_change >= 0 and info.not_alive_count_change <= 0:
-            return  # a publisher appeared or came back
+        if info.alive_count_change < 0 or info.not_alive_count_change > 0:
+            self._publisher_lost(f"liveliness: {info.alive_count} alive, {info.not_alive_count} not")
+
+    def _on_matched(self, info: QoSSubscriptionMatchedInfo) -> None:
+        # DDS may drop a dead process's publisher (unmatch) before its lease runs out
+        if info.current_count_change < 0:
+            self._publisher_lost(f"unmatched: {info.current_count} publishers left")
+
+    def _publisher_lost(self, event: str) -> None:
+        self.get_logger().info(f"a command publisher was lost ({event}); last command "
+                               f"{None if self._trial.last_command is None else self._trial.last_command.tolist()}")
         if not self._trial.needs_zero():
             return
         cause = (f"torque streamer lost (a publisher of {topics.EFFORT_COMMANDS} missed its "
