@@ -47,7 +47,7 @@ from scara_task import REFERENCE_NAMES
 
 from aimole_ros import topics
 from aimole_ros.conversions import PHASE_CODES
-from aimole_ros.node_main import raise_keyboard_interrupt
+from aimole_ros.interrupts import Interrupts
 
 #: The processes of an experiment, in start order: (name, module run with ``python -m``).
 NODES: tuple[tuple[str, str], ...] = (
@@ -270,7 +270,8 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     # Our own handlers: Ctrl-C and SIGTERM must reach the cleanup below, which stops the nodes
     # (they run in their own sessions, so nobody else would).
     rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
-    previous_sigterm = signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
+    handlers = contextlib.ExitStack()
+    interrupts = handlers.enter_context(Interrupts())  # a flag: a Ctrl-C can never be lost
     watcher = rclpy.create_node("aimole_experiment", context=context)
     progress_sub = watcher.create_subscription(LearningProgress, topics.PROGRESS,
                                                progress.rows.append, topics.PROGRESS_QOS)
@@ -280,17 +281,19 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     failure: tuple[str, int] | None = None
     try:
         for name, module in NODES:
+            if interrupts:
+                break
             if name == "trial_manager":
                 # Volatile progress messages sent before our subscription matched would be lost:
                 # let discovery pair us with the learner before the first trial can start.
-                _spin_until(executor, lambda: progress_sub.get_publisher_count() > 0,
+                _spin_until(executor, lambda: progress_sub.get_publisher_count() > 0 or interrupts,
                             _STARTUP_TIMEOUT_S)
             nodes.start(name, module, settings.node_arguments(name, bag_dir))
         # A terminal gets a live table; a log file or pipe one line per trial as it happens.
         live = Live(progress.render(), console=console, refresh_per_second=4) if console.is_terminal else None
         with live or contextlib.nullcontext():
             shown = 0
-            while True:
+            while not interrupts:
                 executor.spin_once(timeout_sec=0.1)
                 shown = progress.show_new(shown, live, console)
                 failure = nodes.failed(finished_ok=("trial_manager",))
@@ -299,8 +302,10 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
             executor.spin_once(timeout_sec=0.5)  # the last progress message
             if failure is not None and failure[0] == "trial_manager" and failure[1] < 0:
                 # a dead streamer: the watchdog's zero torque and aborted record come within its lease
-                _spin_until(executor, lambda: progress.aborts, _WATCHDOG_WAIT_S)
+                _spin_until(executor, lambda: progress.aborts or interrupts, _WATCHDOG_WAIT_S)
             progress.show_new(shown, live, console)
+        if interrupts:
+            raise KeyboardInterrupt  # handled below
     except KeyboardInterrupt:
         console.print("[yellow]interrupted: stopping the nodes")
         failure = ("the experiment (interrupted)", 130)
@@ -309,7 +314,9 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
         executor.shutdown()
         watcher.destroy_node()
         rclpy.try_shutdown(context=context)
-        signal.signal(signal.SIGTERM, previous_sigterm)
+        handlers.close()
+    if interrupts and failure is None:  # arrived while the nodes were being stopped
+        failure = ("the experiment (interrupted)", 130)
     wall_time = time.monotonic() - started
     console.print()
     if not console.is_terminal:
