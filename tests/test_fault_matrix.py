@@ -31,6 +31,8 @@ from aimole_ros.conversions import InputTrajectoryData, input_trajectory_to_msg
 from ros_harness import NodeProcesses, Probe
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
+# Longer than Fast DDS's default participant lease (20 s): the frozen learner is dropped.
+STALL_S = 22.0
 
 
 def _child_pid(parent: int, module: str) -> int:
@@ -258,3 +260,54 @@ def test_forged_input_trajectories_are_ignored_and_the_learner_s_are_run(tmp_pat
         "trial manager: experiment id in header.frame_id, the awaited trial only, torque limits",
         "ignored with a warning each; the experiment runs on, exit 0",
         None, "bag opens; all 3 trials, each with the learner's input")
+
+
+@pytest.mark.parametrize("stall_s", [5.0, STALL_S])
+def test_a_stalled_learner_recovers_or_the_trial_manager_fails_fast(tmp_path, stall_s):
+    """The learner frozen (SIGSTOP) after its first input, then resumed: shorter than DDS's
+    participant lease it catches up and the experiment completes; longer, DDS drops it and the
+    trial manager stops with "learner gone" instead of waiting out ``learner_timeout``."""
+    bag_dir = tmp_path / "bag"
+    with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
+        commands = Commands(probe)
+        results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
+        inputs = probe.record(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_READER_QOS)
+        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
+        learner = nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                         references=["workspace_sweep"], trials_per_reference=3, duration=0.5,
+                         recorder_node="recorder")
+        assert probe.spin_until(lambda: len(inputs) == 1, 60.0), nodes.log("trial_manager")
+        learner.send_signal(signal.SIGSTOP)
+        try:
+            assert probe.spin_until(lambda: len(results) == 1, 30.0), nodes.log("trial_manager")
+            stalled_at = time.monotonic()
+            probe.spin_for(stall_s)  # the fault itself: a frozen learner
+        finally:
+            learner.send_signal(signal.SIGCONT)
+        code = nodes.wait("trial_manager", 120.0)
+        ended = time.monotonic() - stalled_at
+        probe.spin_until(lambda: commands.received and not any(commands.received[-1][1]), 10.0)
+        log = nodes.log("trial_manager")
+        nodes.processes["recorder"].send_signal(signal.SIGINT)
+        assert nodes.wait("recorder", 30.0) == 0
+    bag = _bag_dir(bag_dir)
+    recorded = bag[topics.TRIAL_RESULT]
+    assert list(bag[topics.EFFORT_COMMANDS][-1].data) == [0.0, 0.0]
+    if stall_s < 20.0:
+        assert code == 0, log
+        assert [r.trial_index for r in recorded] == [0, 1, 2] and not any(r.aborted for r in recorded)
+        row = ("the learner catches up (the reliable result is re-sent)", "experiment completes, exit 0",
+               "bag opens; all 3 trials")
+    else:
+        assert code == 1, log
+        assert "ABORTED: learner gone" in log and "zero torque commanded" in log
+        assert recorded[0].trial_index == 0 and not recorded[0].aborted
+        assert recorded[-1].aborted and "learner gone" in recorded[-1].abort_reason
+        row = ("trial manager: the learner's publisher left the graph (DDS participant lease)",
+               f"trial aborted (learner gone) {ended:.0f} s into the stall; exit 1",
+               "bag opens; trial 0 and the aborted trial 1")
+    fault_log.record(
+        f"05_learner_stalled_{stall_s:.0f}s", f"learner frozen (SIGSTOP) for {stall_s:.0f} s",
+        row[0], row[1], None, row[2])
