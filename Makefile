@@ -10,9 +10,9 @@ PYTHON ?= python3.11
 VENV := .venv
 STAMP_VENV := $(VENV)/.installed
 STAMP_BUILD := ros_ws/install/.built
-# DDS stays on the loopback interface; a user's own values win (network rule).
+# DDS stays on the loopback interface; a user's own values win (network rule). No ROS_DOMAIN_ID
+# default: `aimole experiment` picks one of its own (60-99), the tests another range (1-41).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
-export ROS_DOMAIN_ID ?= 42
 ENV := source scripts/ros_env.sh &&
 
 PACKAGE_FILES := $(wildcard ros_ws/src/aimole_msgs/msg/*.msg) ros_ws/src/aimole_msgs/CMakeLists.txt \

@@ -1,9 +1,11 @@
 # Source this file (bash) to get the project's ROS 2 environment: the virtual environment, the
 # built colcon workspace, and DDS kept on loopback. Values the user has set already win, so a
-# real rig keeps its own ROS_DOMAIN_ID and discovery range.
+# real rig keeps its own ROS_DOMAIN_ID and discovery range. ROS_DOMAIN_ID gets no default here:
+# every `aimole experiment` picks a domain of its own (60-99) and refuses to start next to
+# another experiment; the tests use 1-41 (tests/conftest.py). Nodes started by hand in several
+# shells meet in ROS's default domain 0 unless you set one.
 _aimole_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
 export PATH="$_aimole_root/.venv/bin:$PATH"
 export VIRTUAL_ENV="$_aimole_root/.venv"
 export MPLBACKEND="${MPLBACKEND:-Agg}"

@@ -2,14 +2,20 @@
 
 Set before any test imports rclpy, so every node and every subprocess a test starts inherits it.
 ``AIMOLE_TEST_DOMAIN_ID`` pins the domain (parallel runs on one machine pick distinct ones);
-otherwise it is derived from the process id so two concurrent sessions rarely share one.
+otherwise it is derived from the process id within 1-41, a range nothing else of the project
+uses: ``aimole experiment`` and ``make demo`` pick 60-99, ROS's own default is 0 and
+``scripts/ros_env.sh`` sets none. A session that shares a domain with an experiment anyway is
+refused by the experiment's check for another experiment on the graph.
 """
 
 from __future__ import annotations
 
 import os
 
+#: Domains a test session may use (1-41: clear of 0, of the experiments' 60-99 and of 42).
+TEST_DOMAINS = range(1, 42)
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["ROS_DOMAIN_ID"] = os.environ.get(
-    "AIMOLE_TEST_DOMAIN_ID", str(1 + os.getpid() % 100)
+    "AIMOLE_TEST_DOMAIN_ID", str(TEST_DOMAINS[os.getpid() % len(TEST_DOMAINS)])
 )

@@ -10,6 +10,7 @@ measured rows go to the fault matrix (:mod:`fault_log`, ``docs/FAULTS.md``).
 from __future__ import annotations
 
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -74,7 +75,7 @@ class Commands:
 def _start_experiment(run_dir: Path, *arguments: str) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "aimole_ros.cli", "experiment", "--references", "workspace_sweep",
-         "--duration", "2.0", "--output", str(run_dir), *arguments],
+         "--output", str(run_dir), *arguments],
         env=experiment_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
@@ -96,7 +97,8 @@ def test_trial_manager_killed_mid_trial_ends_at_zero_torque_with_an_aborted_reco
     run_dir = tmp_path / "run"
     with Probe("fault_probe") as probe:
         commands = Commands(probe)
-        experiment = _start_experiment(run_dir, "--trials", "3", "--timing", "realtime")
+        experiment = _start_experiment(run_dir, "--trials", "3", "--timing", "realtime",
+                                       "--duration", "2.0")
         try:
             # mid-trial: the streamer has been sending non-zero torques for a while
             assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), "no trial streamed"
@@ -311,3 +313,44 @@ def test_a_stalled_learner_recovers_or_the_trial_manager_fails_fast(tmp_path, st
     fault_log.record(
         f"05_learner_stalled_{stall_s:.0f}s", f"learner frozen (SIGSTOP) for {stall_s:.0f} s",
         row[0], row[1], None, row[2])
+
+
+def _wait_for_line(process: subprocess.Popen, text: str, timeout: float) -> list[str]:
+    """Lines of ``process``'s output up to the first that contains ``text``."""
+    seen: list[str] = []
+    deadline = time.monotonic() + timeout
+    while not any(text in line for line in seen):
+        assert time.monotonic() < deadline and process.poll() is None, "".join(seen)
+        ready, _, _ = select.select([process.stdout], [], [], 1.0)
+        if ready:
+            seen.append(process.stdout.readline())
+    return seen
+
+
+def test_a_second_experiment_in_the_same_domain_refuses_to_start(tmp_path):
+    first_dir, second_dir = tmp_path / "first", tmp_path / "second"
+    first = _start_experiment(first_dir, "--trials", "60", "--duration", "0.5")
+    try:
+        seen = _wait_for_line(first, "trial 1:", 120.0)
+        second = _start_experiment(second_dir, "--trials", "3", "--duration", "0.5")
+        second_output, _ = second.communicate(timeout=120)
+        assert first.poll() is None, "the first experiment was disturbed"
+        first.send_signal(signal.SIGINT)
+        first_output = "".join(seen) + first.communicate(timeout=120)[0]
+    finally:
+        for process in (first, locals().get("second")):
+            if process is not None and process.poll() is None:
+                process.kill()
+    assert second.returncode == 4, second_output
+    assert "another experiment runs in ROS domain" in second_output
+    assert "/trial_manager" in second_output and "not starting" in second_output
+    assert not (second_dir / "bag").exists()  # it started no node
+    assert not any((second_dir / "logs").iterdir())
+    assert first.returncode == 130, first_output
+    results = _bag(first_dir)[topics.TRIAL_RESULT]
+    assert [r.trial_index for r in results] == list(range(len(results)))  # one experiment's only
+    fault_log.record(
+        "07_two_experiments", "a second aimole experiment started in the domain of a running one",
+        "aimole experiment: another experiment's node names on the graph before it starts a node",
+        "the second refuses (exit 4), the first runs on undisturbed", None,
+        "the first's bag holds its own trials only; the second has none")

@@ -367,6 +367,8 @@ def test_the_graph_guard_names_intruders_forgers_and_a_second_experiment():
     publishers = [("trial_manager", "/"), ("watchdog", "/"), ("intruder", "/"), ("x", "/rig2")]
     assert foreign_nodes(publishers, ["trial_manager", "watchdog"]) == ["/intruder", "/rig2/x"]
     assert foreign_nodes(publishers[:2], ["trial_manager", "watchdog"]) == []
+    not_yet_known = [("_NODE_NAME_UNKNOWN_", "_NODE_NAMESPACE_UNKNOWN_")]
+    assert foreign_nodes(not_yet_known, ["trial_manager"]) == []
     assert "/intruder" in intruder_reason("/effort_controller/commands", ["/intruder"])
     key = ("sweep", 1)
     assert input_refusal("id", "id", key, key) is None

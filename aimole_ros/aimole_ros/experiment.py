@@ -47,6 +47,7 @@ from scara_task import REFERENCE_NAMES
 
 from aimole_ros import topics
 from aimole_ros.conversions import PHASE_CODES
+from aimole_ros.domain import OtherExperiment, refuse_if_other_experiment
 from aimole_ros.interrupts import Interrupts
 
 #: The processes of an experiment, in start order: (name, module run with ``python -m``).
@@ -67,6 +68,10 @@ _PHASE_NAMES = {code: name for name, code in PHASE_CODES.items()}
 _STOP_GRACE_S = 10.0
 # How long to wait for the learner to be discovered before starting the trial manager [s].
 _STARTUP_TIMEOUT_S = 30.0
+# How long to look for another experiment's nodes before starting ours [s].
+_DISCOVERY_S = 3.0
+# How long nodes seen then may take to leave the graph (a killed one stays for DDS's lease) [s].
+_GHOST_S = 25.0
 # How long to wait for the watchdog's record of a trial cut by the trial manager's death [s].
 _WATCHDOG_WAIT_S = 10.0
 
@@ -99,7 +104,8 @@ def experiment_environment(base: dict[str, str] | None = None) -> dict[str, str]
     """
     env = dict(os.environ if base is None else base)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    # Domains above 101 collide with Linux ephemeral ports; 60-99 keeps clear of 0 and of 42.
+    # Domains above 101 collide with Linux ephemeral ports; 60-99 keeps clear of 0 and of the
+    # tests' 1-41. Two experiments that meet anyway: the second refuses to start (domain.py).
     env.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 40))
     roots = []
     for package in ("aimole_ros", "scara_task", "sim_scara", "aimole_core"):
@@ -280,6 +286,8 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     executor.add_node(watcher)
     failure: tuple[str, int] | None = None
     try:
+        refuse_if_other_experiment(watcher, executor, [name for name, _ in NODES], _DISCOVERY_S,
+                                   _GHOST_S, lambda: bool(interrupts))
         for name, module in NODES:
             if interrupts:
                 break
@@ -309,6 +317,9 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     except KeyboardInterrupt:
         console.print("[yellow]interrupted: stopping the nodes")
         failure = ("the experiment (interrupted)", 130)
+    except OtherExperiment as error:
+        console.print(f"[red]{error}: not starting", soft_wrap=True)
+        failure = ("the experiment (another one in this domain)", 4)
     finally:
         nodes.stop(STOP_ORDER)
         executor.shutdown()

@@ -17,6 +17,11 @@ from __future__ import annotations
 from typing import Iterable
 
 
+#: The name the graph gives a publisher whose node it has not discovered yet (DDS announces
+#: endpoints before the node information); it is checked again once the node is known.
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+
+
 def node_path(name: str, namespace: str) -> str:
     """Fully qualified node name, e.g. ``/learner`` or ``/rig2/learner``.
 
@@ -45,9 +50,10 @@ def foreign_nodes(publishers: Iterable[tuple[str, str]], allowed: Iterable[str])
     Returns
     -------
     list of str
-        Fully qualified names of the others, sorted, without repeats.
+        Fully qualified names of the others, sorted, without repeats (publishers of a node not
+        discovered yet are left for a later check).
     """
-    allowed = set(allowed)
+    allowed = set(allowed) | {UNKNOWN_NODE}
     return sorted({node_path(name, namespace) for name, namespace in publishers
                    if name not in allowed})
 
