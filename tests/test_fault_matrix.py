@@ -27,9 +27,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 import fault_log
 from aimole_ros import topics
+from aimole_ros.bag import Bag
 from aimole_ros.experiment import experiment_environment
 from aimole_ros.conversions import InputTrajectoryData, input_trajectory_to_msg
-from ros_harness import NodeProcesses, Probe
+from ros_harness import PARAMETER_FILE, NodeProcesses, Probe
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 # Longer than Fast DDS's default participant lease (20 s): the frozen learner is dropped.
@@ -354,3 +355,63 @@ def test_a_second_experiment_in_the_same_domain_refuses_to_start(tmp_path):
         "aimole experiment: another experiment's node names on the graph before it starts a node",
         "the second refuses (exit 4), the first runs on undisturbed", None,
         "the first's bag holds its own trials only; the second has none")
+
+
+def _start_recorder(nodes: NodeProcesses, bag_dir: Path, file_size_limit: int | None = None,
+                    **parameters) -> subprocess.Popen:
+    """The recorder as the harness starts it, optionally under ``RLIMIT_FSIZE`` (a disk that
+    fills up: every write beyond the limit fails with EFBIG, as ENOSPC on a full disk)."""
+    if file_size_limit is None:
+        return nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir), **parameters)
+    import resource
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (file_size_limit, file_size_limit))
+
+    arguments = ["--ros-args", "--params-file", str(PARAMETER_FILE), "-p", f"bag_dir:={bag_dir}"]
+    log = open(nodes.log_dir / "recorder.log", "wb")
+    nodes._logs["recorder"] = log
+    nodes.processes["recorder"] = subprocess.Popen(
+        [sys.executable, "-m", "aimole_ros.recorder_node", *arguments], env=nodes._env,
+        stdout=log, stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=limit)
+    return nodes.processes["recorder"]
+
+
+@pytest.mark.parametrize("case", ["bag over its quota", "write fails (file-size limit)"])
+def test_recorder_out_of_space_stops_the_experiment_and_keeps_the_bag_readable(tmp_path, case):
+    bag_dir = tmp_path / "bag"
+    with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
+        commands = Commands(probe)
+        results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
+        if case == "bag over its quota":  # full after the first trial's split
+            recorder = _start_recorder(nodes, bag_dir, max_bag_bytes=1)
+        else:  # a file may not exceed 60 kB: a write during the first trial fails
+            recorder = _start_recorder(nodes, bag_dir, file_size_limit=60_000)
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
+        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                         references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
+                         recorder_node="recorder")
+        assert recorder.wait(timeout=120.0) == 4, nodes.log("recorder")
+        stopped_at = time.monotonic()
+        assert nodes.wait("trial_manager", 60.0) == 1, nodes.log("trial_manager")
+        probe.spin_until(lambda: commands.first_zero_after(stopped_at - 30.0) is not None, 10.0)
+        log = nodes.log("trial_manager")
+    recorder_log = nodes.log("recorder")
+    assert "recording stopped:" in recorder_log and "Traceback" not in recorder_log
+    assert ("max_bag_bytes" if case == "bag over its quota" else "File too large") in recorder_log
+    assert "ABORTED: recorder gone" in log and "zero torque commanded" in log
+    assert commands.received[-1][1] == [0.0, 0.0]
+    assert not (bag_dir / "_open").exists() and not (bag_dir / "metadata.yaml.tmp").exists()
+    assert Bag(bag_dir).message_count >= 0  # opens (rosbags), also with no split listed
+    kept = _bag_dir(bag_dir).get(topics.TRIAL_RESULT, []) if list(bag_dir.glob("*.mcap")) else []
+    assert [r.trial_index for r in kept] == list(range(len(kept)))
+    assert len(kept) == (1 if case == "bag over its quota" else 0)
+    assert results[-1].aborted and "recorder gone" in results[-1].abort_reason
+    fault_log.record(
+        "06_disk_full_" + ("quota" if case == "bag over its quota" else "write_error"),
+        "disk full: " + ("bag over max_bag_bytes after trial 0" if case == "bag over its quota"
+                         else "every write beyond 60 kB of a file fails (RLIMIT_FSIZE, EFBIG)"),
+        "recorder: free space / bag size at every split and each second; any write error",
+        "recorder stops (one line, exit 4); trial manager aborts the next trial (recorder gone)",
+        None, f"bag opens; {len(kept)} completed trial(s) listed, no unfinished split left")

@@ -191,6 +191,16 @@ class BagWriter:
             self.split()
             self._closed = True
 
+    def abandon(self) -> None:
+        """Stop after a write error (e.g. a full disk): drop the open split, keep the bag.
+
+        The closed splits and the ``metadata.yaml`` that lists them stay as they are, so the
+        bag opens with every trial recorded before the error; nothing more is written.
+        """
+        self._writer, self._closed = None, True
+        shutil.rmtree(self.bag_dir / _STAGING, ignore_errors=True)
+        (self.bag_dir / "metadata.yaml.tmp").unlink(missing_ok=True)
+
     def __enter__(self) -> "BagWriter":
         return self
 
@@ -272,6 +282,9 @@ class Bag:
             self.topics = {c.topic: TopicInfo(c.topic, c.msgtype, c.msgcount,
                                               list(c.ext.offered_qos_profiles))
                            for c in reader.connections}
+        #: True when the recorder stopped without closing its last split (killed): the messages
+        #: since the last closed split are lost; every split listed in metadata.yaml is complete.
+        self.unfinished = (self.path / _STAGING).exists()
 
     @property
     def message_count(self) -> int:

@@ -192,8 +192,11 @@ def run(arguments: argparse.Namespace) -> int:
     try:
         bag = Bag(bag_path)
     except (FileNotFoundError, ValueError, AnyReaderError) as error:
-        console.print(f"[red]cannot open {bag_path}: {error}")
+        console.print(f"[red]cannot open {bag_path}: {' '.join(str(error).split())}", soft_wrap=True)
         return 2
+    if bag.unfinished:
+        console.print(f"[yellow]warning: the recorder did not close {bag_path} (killed?): what it "
+                      "received after the last completed split is missing")
     status = 0
     if not arguments.publish_only:
         try:

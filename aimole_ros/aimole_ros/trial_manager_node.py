@@ -322,6 +322,9 @@ class TrialManagerNode(Node):
         try:
             inputs = np.array(self._wait_for_input(reference, trial_index).inputs)  # within limits
             self._raise_if_intruder()
+            if self._recorder_node and not self._recorder_subscribed():
+                raise TrialAborted(f"recorder gone: {self._recorder_node!r} no longer records "
+                                   "every topic (see its log, e.g. the disk is full)")
             initial = self._reset_arm()
             measured.append(initial)
             self._raise_if_unsafe(0, initial)

@@ -35,6 +35,8 @@ trial_manager:
 recorder:
   ros__parameters:
     split_period: 30.0             # s; the bag also splits after every trial result
+    min_free_bytes: 50000000       # stop recording (and the experiment) below 50 MB free
+    max_bag_bytes: 0               # 0 = no quota for the bag
 
 watchdog:
   ros__parameters:
