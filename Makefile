@@ -1,6 +1,7 @@
 # AI-MOLE injection rig: set-up, build, test, demo.
 #   make demo   run the full simulated experiment through ROS 2 and write a run folder
-#   make test   run every test suite
+#   make test   run every test suite (make test-quick: without the slow fault-injection runs)
+#   make faults run the fault-injection suite and regenerate docs/FAULTS.md from its measurements
 # Both set everything up by themselves (virtual environment with pinned wheels, colcon build)
 # and skip what is already up to date.
 
@@ -19,7 +20,7 @@ PACKAGE_FILES := $(wildcard ros_ws/src/aimole_msgs/msg/*.msg) ros_ws/src/aimole_
   $(foreach p,aimole_msgs aimole_core scara_task sim_scara aimole_ros,ros_ws/src/$(p)/package.xml) \
   $(foreach p,aimole_core scara_task sim_scara aimole_ros,$(p)/setup.py $(p)/setup.cfg $(p)/$(p)/__init__.py)
 
-.PHONY: all setup build test test-core demo bench lock clean distclean
+.PHONY: all setup build test test-quick test-core faults demo bench lock clean distclean
 
 all: build
 
@@ -48,6 +49,17 @@ test: $(STAMP_BUILD)
 	@$(MAKE) --no-print-directory test-core
 	@echo "== foundation, simulator and ROS suites"
 	@$(ENV) python -m pytest --ignore-glob='tests/test_core_*' $(PYTEST_ARGS)
+
+# Everything but the slow fault-injection runs (marked `slow`).
+test-quick: $(STAMP_BUILD)
+	@$(MAKE) --no-print-directory test PYTEST_ARGS='-m "not slow" $(PYTEST_ARGS)'
+
+# The fault-injection suite, its measurements rendered as docs/FAULTS.md.
+FAULT_LOG := ros_ws/log/fault_matrix
+faults: $(STAMP_BUILD)
+	@rm -rf $(FAULT_LOG)
+	@$(ENV) AIMOLE_FAULT_LOG=$(CURDIR)/$(FAULT_LOG) python -m pytest tests/test_fault_matrix.py $(PYTEST_ARGS)
+	@$(ENV) python scripts/fault_matrix.py $(FAULT_LOG) docs/FAULTS.md
 
 test-core: $(STAMP_VENV)
 	@env -u AMENT_PREFIX_PATH -u LD_LIBRARY_PATH -u PYTHONPATH PYTHONPATH=aimole_core:tests \

@@ -29,7 +29,9 @@ def record(fault_id: str, fault: str, detection: str, reaction: str,
         What the stack did (the logged reason, the exit code).
     time_to_zero_s : float or None
         Measured time from the fault to the first zero-torque command on the command topic [s];
-        None when the fault is refused before any torque is commanded.
+        None when not measured: a fault refused before any torque is commanded, met between
+        trials, or stopping the recorder (the trial manager's reaction to a recorder that left
+        is timed where the recorder is killed).
     data_kept : str
         What the bag holds afterwards, as checked by the test.
     """

@@ -19,11 +19,12 @@ import numpy as np
 import pytest
 import yaml
 
-rclpy = pytest.importorskip("rclpy")
-mcap_reader = pytest.importorskip("mcap.reader")
-mcap_ros2_decoder = pytest.importorskip("mcap_ros2.decoder")
-rosbags_rosbag2 = pytest.importorskip("rosbags.rosbag2")
-rosbags_typesys = pytest.importorskip("rosbags.typesys")
+# Required dependencies, imported plainly: in CI a missing one must fail, not skip.
+import mcap.reader as mcap_reader  # noqa: E402
+import mcap_ros2.decoder as mcap_ros2_decoder  # noqa: E402
+import rclpy  # noqa: E402,F401
+import rosbags.rosbag2 as rosbags_rosbag2  # noqa: E402
+import rosbags.typesys as rosbags_typesys  # noqa: E402
 
 from aimole_msgs.msg import LearningProgress  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from aimole_msgs.msg import InputTrajectory, TrialResult
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
@@ -55,7 +56,7 @@ class Commands:
 
     def __init__(self, probe: Probe) -> None:
         self.received: list[tuple[float, list[float]]] = []
-        probe.node.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS,
+        self.subscription = probe.node.create_subscription(Float64MultiArray, topics.EFFORT_COMMANDS,
                                        lambda m: self.received.append((time.monotonic(), list(m.data))),
                                        topics.STREAM_QOS)
 
@@ -92,6 +93,26 @@ def _bag_dir(bag_dir: Path) -> dict[str, list]:
         for connection, _, raw in reader.messages():
             messages.setdefault(connection.topic, []).append(reader.deserialize(raw, connection.msgtype))
     return messages
+
+
+def _spin_all(probes: tuple[Probe, ...], done, timeout: float) -> bool:
+    """Process the callbacks of several probes in turn until ``done()``: each stamps what it
+    receives as it arrives, none waits for another's spin."""
+    deadline = time.monotonic() + timeout
+    while not done() and time.monotonic() < deadline:
+        for probe in probes:
+            probe.executor.spin_once(timeout_sec=0.005)
+    return done()
+
+
+def _recorded(bag_dir: Path, topic: str) -> int:
+    """How many messages of ``topic`` the closed splits of a bag being written hold."""
+    try:  # replaced atomically by the recorder at each split
+        info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except FileNotFoundError:
+        return 0
+    return sum(t["message_count"] for t in info["topics_with_message_count"]
+               if t["topic_metadata"]["name"] == topic)
 
 
 def test_trial_manager_killed_mid_trial_ends_at_zero_torque_with_an_aborted_record(tmp_path):
@@ -149,9 +170,9 @@ def test_simulator_killed_mid_trial_realtime_aborts_on_the_stale_state(tmp_path)
         assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
         killed_at = time.monotonic()
         sim.send_signal(signal.SIGKILL)
-        assert nodes.wait("trial_manager", 30.0) == 1
-        assert probe.spin_until(lambda: commands.first_zero_after(killed_at) is not None, 10.0)
+        assert probe.spin_until(lambda: commands.first_zero_after(killed_at) is not None, 30.0)
         time_to_zero = commands.first_zero_after(killed_at) - killed_at
+        assert nodes.wait("trial_manager", 30.0) == 1
         log = nodes.log("trial_manager")
         assert "ABORTED: stale joint state" in log and "zero torque commanded" in log
         nodes.processes["recorder"].send_signal(signal.SIGINT)
@@ -193,9 +214,14 @@ def test_foreign_publisher_on_the_command_topic_aborts_the_trial_naming_it(tmp_p
                 sent.append(time.monotonic())
 
         intruder.node.create_subscription(JointState, topics.JOINT_STATES, shove, topics.STREAM_QOS)
-        assert intruder.spin_until(lambda: len(sent) == 10, 30.0)
+        assert _spin_all((probe, intruder), lambda: len(sent) == 10, 30.0)
+        assert _spin_all((probe, intruder), lambda: commands.first_zero_after(sent[0]) is not None,
+                         30.0), nodes.log("trial_manager")
         assert nodes.wait("trial_manager", 30.0) == 1
-        assert probe.spin_until(lambda: commands.first_zero_after(sent[0]) is not None, 10.0)
+        # every foreign command was sent before the trial manager exited: the last to arrive
+        # must be one of its zeros (it holds zero while the intruder stays)
+        assert probe.spin_until(lambda: commands.received[-1][1] == [0.0, 0.0], 10.0), \
+            commands.received[-5:]
         time_to_zero = commands.first_zero_after(sent[0]) - sent[0]
         log = nodes.log("trial_manager")
         assert "ABORTED: foreign publisher on /effort_controller/commands: /intruder" in log
@@ -219,8 +245,6 @@ def test_forged_input_trajectories_are_ignored_and_the_learner_s_are_run(tmp_pat
     bag_dir = tmp_path / "bag"
     experiment_id = "fault-test-id"
     with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe, Probe("forger") as forger:
-        inputs = probe.record(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_READER_QOS)
-        results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
         references = probe.record(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
         nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
         nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
@@ -231,10 +255,12 @@ def test_forged_input_trajectories_are_ignored_and_the_learner_s_are_run(tmp_pat
                          experiment_id=experiment_id, recorder_node="recorder")
         assert probe.spin_until(lambda: len(references) == 1, 60.0), nodes.log("trial_manager")
         name = references[0].header.frame_id
-        forged = {  # each from its own latched publisher
-            "future trial, id copied": (experiment_id, 2, np.tile([59.0, 24.0], (50, 1))),
-            "awaited trial, id copied, 1e6 N m": (experiment_id, 0, np.full((50, 2), 1e6)),
-            "awaited trial, no id": ("", 0, np.tile([59.0, 24.0], (50, 1))),
+        # each from its own latched publisher; DDS delivers them whenever discovery gets there,
+        # so each must be refused whatever trial is awaited then
+        forged = {
+            "future trial, no id": ("", 2, np.tile([59.0, 24.0], (50, 1))),
+            "first trial, another experiment's id": ("other", 0, np.tile([59.0, 24.0], (50, 1))),
+            "id copied, 1e6 N m": (experiment_id, 0, np.full((50, 2), 1e6)),
         }
         publishers = []
         for frame_id, index, torques in forged.values():
@@ -244,23 +270,26 @@ def test_forged_input_trajectories_are_ignored_and_the_learner_s_are_run(tmp_pat
             msg.header.frame_id = frame_id
             publisher.publish(msg)
             publishers.append(publisher)
-        assert probe.spin_until(lambda: len(results) == 3, 120.0), nodes.log("trial_manager")
-        assert nodes.wait("trial_manager", 60.0) == 0, nodes.log("trial_manager")
+        assert nodes.wait("trial_manager", 120.0) == 0, nodes.log("trial_manager")
         log = nodes.log("trial_manager")
         nodes.processes["recorder"].send_signal(signal.SIGINT)
         assert nodes.wait("recorder", 30.0) == 0
+    # the results as recorded (the trial manager waited for the recorder; a probe's volatile
+    # subscription may match the trial manager only after the first results went out)
+    bag = _bag_dir(bag_dir)
+    results = bag[topics.TRIAL_RESULT]
+    assert len(results) == 3
     assert log.count("ignored input trajectory") >= len(forged), log
-    assert "out of sequence" in log and "exceeds the limit" in log and "not this experiment's" in log
-    learned = {m.trial_index: np.array(m.data) for m in inputs if m.header.frame_id == experiment_id
+    assert "exceeds the limit" in log and log.count("not this experiment's") >= 2
+    learned = {m.trial_index: np.array(m.data) for m in bag[topics.INPUT_TRAJECTORY]
+               if m.header.frame_id == experiment_id
                and m.mode != "forged"}
     for result in results:  # every trial ran the learner's input, none a forged one
         assert not result.aborted
         np.testing.assert_array_equal(np.array(result.input), learned[result.trial_index])
-    bag = _bag_dir(bag_dir)
-    assert len(bag[topics.TRIAL_RESULT]) == 3
     fault_log.record(
-        "04_forged_inputs", "input trajectories from another node: a future trial, 1e6 N m, no id",
-        "trial manager: experiment id in header.frame_id, the awaited trial only, torque limits",
+        "04_forged_inputs", "input trajectories from another node: no id, a wrong id, 1e6 N m",
+        "trial manager: experiment id in header.frame_id, torque limits (and only the awaited trial)",
         "ignored with a warning each; the experiment runs on, exit 0",
         None, "bag opens; all 3 trials, each with the learner's input")
 
@@ -281,7 +310,8 @@ def test_a_stalled_learner_recovers_or_the_trial_manager_fails_fast(tmp_path, st
         nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
                          references=["workspace_sweep"], trials_per_reference=3, duration=0.5,
                          recorder_node="recorder")
-        assert probe.spin_until(lambda: len(inputs) == 1, 60.0), nodes.log("trial_manager")
+        # stopped once trial 0 runs: its input has surely reached the trial manager
+        assert probe.spin_until(lambda: commands.received, 60.0), nodes.log("trial_manager")
         learner.send_signal(signal.SIGSTOP)
         try:
             assert probe.spin_until(lambda: len(results) == 1, 30.0), nodes.log("trial_manager")
@@ -382,7 +412,6 @@ def test_recorder_out_of_space_stops_the_experiment_and_keeps_the_bag_readable(t
     bag_dir = tmp_path / "bag"
     with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
         commands = Commands(probe)
-        results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
         if case == "bag over its quota":  # full after the first trial's split
             recorder = _start_recorder(nodes, bag_dir, max_bag_bytes=1)
         else:  # a file may not exceed 60 kB: a write during the first trial fails
@@ -392,10 +421,10 @@ def test_recorder_out_of_space_stops_the_experiment_and_keeps_the_bag_readable(t
         nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
                          references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
                          recorder_node="recorder")
+        assert probe.spin_until(lambda: commands.received, 60.0), nodes.log("trial_manager")
         assert recorder.wait(timeout=120.0) == 4, nodes.log("recorder")
-        stopped_at = time.monotonic()
         assert nodes.wait("trial_manager", 60.0) == 1, nodes.log("trial_manager")
-        probe.spin_until(lambda: commands.first_zero_after(stopped_at - 30.0) is not None, 10.0)
+        assert probe.spin_until(lambda: commands.received[-1][1] == [0.0, 0.0], 10.0)
         log = nodes.log("trial_manager")
     recorder_log = nodes.log("recorder")
     assert "recording stopped:" in recorder_log and "Traceback" not in recorder_log
@@ -407,11 +436,177 @@ def test_recorder_out_of_space_stops_the_experiment_and_keeps_the_bag_readable(t
     kept = _bag_dir(bag_dir).get(topics.TRIAL_RESULT, []) if list(bag_dir.glob("*.mcap")) else []
     assert [r.trial_index for r in kept] == list(range(len(kept)))
     assert len(kept) == (1 if case == "bag over its quota" else 0)
-    assert results[-1].aborted and "recorder gone" in results[-1].abort_reason
     fault_log.record(
         "06_disk_full_" + ("quota" if case == "bag over its quota" else "write_error"),
         "disk full: " + ("bag over max_bag_bytes after trial 0" if case == "bag over its quota"
                          else "every write beyond 60 kB of a file fails (RLIMIT_FSIZE, EFBIG)"),
         "recorder: free space / bag size at every split and each second; any write error",
-        "recorder stops (one line, exit 4); trial manager aborts the next trial (recorder gone)",
+        "recorder stops (one line, exit 4); trial manager aborts its trial (recorder gone)",
         None, f"bag opens; {len(kept)} completed trial(s) listed, no unfinished split left")
+
+
+def test_trial_manager_killed_between_trials_leaves_zero_torque_and_every_trial(tmp_path):
+    """A test-side learner sends the input of trial 0 only, so the trial manager is surely between
+    trials (waiting for trial 1's) when it is killed; the arm holds the last sample's torque."""
+    bag_dir = tmp_path / "bag"
+    with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe, \
+            Probe("fake_learner") as learner:
+        commands = Commands(probe)
+        references = learner.record(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
+        learner.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
+        input_pub = learner.publisher(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_QOS)
+        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
+        nodes.start_node("watchdog", "aimole_ros.watchdog_node")
+        manager = nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                                   references=["workspace_sweep"], trials_per_reference=3,
+                                   duration=0.5, recorder_node="recorder")
+        assert learner.spin_until(lambda: references, 60.0), nodes.log("trial_manager")
+        # the probe hears the trial manager's and the watchdog's commands from the first
+        assert probe.spin_until(lambda: commands.subscription.get_publisher_count() >= 2, 30.0)
+        torques = np.tile([0.05, 0.02], (50, 1))  # non-zero to the last sample
+        input_pub.publish(input_trajectory_to_msg(InputTrajectoryData(
+            0, references[0].header.frame_id, ("joint1", "joint2"), 0.01, torques, "test", 0)))
+        # trial 0 recorded (its split closed): the trial manager now waits for trial 1's input
+        assert _spin_all((probe, learner), lambda: _recorded(bag_dir, topics.TRIAL_RESULT) == 1,
+                         60.0), nodes.log("trial_manager")
+        assert _spin_all((probe, learner), lambda: len(commands.received) >= 50, 10.0)
+        assert commands.received[-1][1] == [0.05, 0.02]  # what the arm holds
+        killed_at = time.monotonic()
+        manager.send_signal(signal.SIGKILL)
+        assert manager.wait(timeout=10.0) == -signal.SIGKILL
+        assert probe.spin_until(lambda: commands.first_zero_after(killed_at) is not None, 10.0), \
+            nodes.log("watchdog")
+        time_to_zero = commands.first_zero_after(killed_at) - killed_at
+        # logged once the readers (the recorder too) acknowledged the zero
+        assert probe.spin_until(lambda: "watchdog commanded zero torque" in nodes.log("watchdog"), 10.0)
+        nodes.processes["recorder"].send_signal(signal.SIGINT)
+        assert nodes.wait("recorder", 30.0) == 0
+    assert commands.received[-1][1] == [0.0, 0.0]
+    assert "ABORTED" not in nodes.log("watchdog")  # no trial was cut, none is made up
+    bag = _bag_dir(bag_dir)
+    assert [(r.trial_index, r.aborted) for r in bag[topics.TRIAL_RESULT]] == [(0, False)]
+    assert list(bag[topics.EFFORT_COMMANDS][-1].data) == [0.0, 0.0]
+    fault_log.record(
+        "08_trial_manager_killed_between", "trial manager SIGKILLed between trials (lockstep)",
+        "watchdog: liveliness of the command publisher lost",
+        "watchdog publishes zero torque (the arm held the last sample's); no trial record invented",
+        round(time_to_zero, 3), "bag opens; the completed trial 0")
+
+
+def test_arm_beyond_its_joint_range_at_trial_start_gets_no_torque(tmp_path):
+    bag_dir = tmp_path / "bag"
+    with NodeProcesses(tmp_path) as nodes:
+        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node", initial_pose=[2.25, 0.0])
+        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                         references=["workspace_sweep"], trials_per_reference=3, duration=0.5,
+                         recorder_node="recorder")
+        assert nodes.wait("trial_manager", 90.0) == 1, nodes.log("trial_manager")
+        log = nodes.log("trial_manager")
+        nodes.processes["recorder"].send_signal(signal.SIGINT)
+        assert nodes.wait("recorder", 30.0) == 0
+    assert "ABORTED: joint1 at 2.2500 rad left its range" in log and "at sample 0" in log
+    bag = _bag_dir(bag_dir)  # the recorder was matched before the trial: it has every command
+    commands = [list(c.data) for c in bag[topics.EFFORT_COMMANDS]]
+    assert commands and all(data == [0.0, 0.0] for data in commands)
+    results = bag[topics.TRIAL_RESULT]
+    assert len(results) == 1 and results[0].aborted and "at sample 0" in results[0].abort_reason
+    fault_log.record(
+        "09_joint_limit_at_start", "arm outside its allowed joint range when the trial starts",
+        "trial manager: range check of the initial state (sample 0)",
+        "trial aborted before the first command; trial manager exit 1",
+        None, "bag opens; the aborted trial 0 with its reason")
+
+
+def test_a_non_finite_joint_state_mid_trial_aborts_at_zero_torque(tmp_path):
+    """A driver that reports NaN positions (here a second node answering each of the arm's
+    states with a NaN copy, stamped just after it): the tick that samples it aborts the trial."""
+    bag_dir = tmp_path / "bag"
+    with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe, Probe("nan_driver") as driver:
+        commands = Commands(probe)
+        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="realtime")
+        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                         references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
+                         timing="realtime", recorder_node="recorder")
+        assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
+        nan_states = driver.publisher(JointState, topics.JOINT_STATES, topics.STREAM_QOS)
+        sent: list[float] = []
+
+        def spoil(msg: JointState) -> None:
+            if msg.position and all(np.isfinite(msg.position)) and nan_states.get_subscription_count():
+                msg.header.stamp.nanosec = min(msg.header.stamp.nanosec + 1, 999_999_999)
+                msg.position = [float("nan")] * len(msg.position)
+                nan_states.publish(msg)
+                sent.append(time.monotonic())
+
+        driver.node.create_subscription(JointState, topics.JOINT_STATES, spoil, topics.STREAM_QOS)
+        assert _spin_all((probe, driver), lambda: sent and commands.first_zero_after(sent[0]) is not None,
+                         60.0), nodes.log("trial_manager")
+        assert nodes.wait("trial_manager", 30.0) == 1, nodes.log("trial_manager")
+        time_to_zero = commands.first_zero_after(sent[0]) - sent[0]
+        log = nodes.log("trial_manager")
+        assert "ABORTED: non-finite joint state" in log and "zero torque commanded" in log, log
+        nodes.processes["recorder"].send_signal(signal.SIGINT)
+        assert nodes.wait("recorder", 30.0) == 0
+    assert commands.received[-1][1] == [0.0, 0.0]
+    bag = _bag_dir(bag_dir)
+    assert list(bag[topics.EFFORT_COMMANDS][-1].data) == [0.0, 0.0]
+    results = bag[topics.TRIAL_RESULT]
+    assert results[-1].aborted and results[-1].abort_reason.startswith("non-finite joint state")
+    assert not any(r.aborted for r in results[:-1])
+    assert all(np.isfinite(r.states).all() for r in results)  # padded with the last finite state
+    fault_log.record(
+        "10_non_finite_state", "joint states with NaN positions mid-trial (realtime)",
+        "trial manager: safety check of every sampled state",
+        "zero torque, trial aborted (non-finite joint state); trial manager exit 1",
+        round(time_to_zero, 3),
+        f"bag opens; {len(results) - 1} completed trials and the aborted one, its states finite")
+
+
+def test_recorder_killed_while_it_checkpoints_keeps_every_closed_split(tmp_path):
+    """The recorder closes a split every 50 ms (split_period), so a SIGKILL mid-trial lands in or
+    next to a checkpoint; its heartbeat's liveliness lease runs out and the trial manager aborts
+    the trial nobody records (the running one, or the next if that ended within the lease)."""
+    bag_dir = tmp_path / "bag"
+    with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
+        commands = Commands(probe)
+        results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
+        recorder = nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir),
+                                    split_period=0.05)
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
+        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                         references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
+                         recorder_node="recorder")
+        # once trial 0 is in a closed split (the recorder's checkpoint), mid-trial 1
+        assert probe.spin_until(lambda: _recorded(bag_dir, topics.TRIAL_RESULT) >= 1, 180.0), \
+            nodes.log("recorder")
+        after_trial_0 = len(commands.received)
+        assert probe.spin_until(lambda: len(commands.received) >= after_trial_0 + 30, 60.0), \
+            nodes.log("trial_manager")
+        killed_at = time.monotonic()
+        recorder.send_signal(signal.SIGKILL)
+        assert recorder.wait(timeout=10.0) == -signal.SIGKILL
+        assert probe.spin_until(lambda: commands.first_zero_after(killed_at) is not None, 30.0)
+        time_to_zero = commands.first_zero_after(killed_at) - killed_at
+        assert nodes.wait("trial_manager", 30.0) == 1, nodes.log("trial_manager")
+        assert probe.spin_until(lambda: results[-1].aborted, 10.0)
+        log = nodes.log("trial_manager")
+    assert "ABORTED: recorder gone" in log and "zero torque commanded" in log, log
+    assert "recorder gone" in results[-1].abort_reason
+    assert commands.received[-1][1] == [0.0, 0.0]
+    assert Bag(bag_dir).message_count > 0  # killed in a split or between two, it opens
+    assert not (bag_dir / "metadata.yaml.tmp").exists()
+    kept = _bag_dir(bag_dir)[topics.TRIAL_RESULT]  # rosbags opens what metadata.yaml lists
+    assert [r.trial_index for r in kept] == list(range(len(kept))) and len(kept) >= 1
+    assert not any(r.aborted for r in kept)
+    fault_log.record(
+        "11_recorder_killed_at_checkpoint", "recorder SIGKILLed mid-trial (lockstep) while splitting every 50 ms",
+        f"trial manager: the recorder's heartbeat lost its liveliness (lease {topics.RECORDER_LEASE_S} s)",
+        "zero torque, the unrecorded trial aborted (recorder gone); trial manager exit 1",
+        round(time_to_zero, 3),
+        f"bag opens; the {len(kept)} trial(s) completed before the kill")

@@ -17,7 +17,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PYTHON_PACKAGES = ("aimole_core", "scara_task", "sim_scara", "aimole_ros")
 
-rclpy = pytest.importorskip("rclpy")
+import rclpy  # noqa: E402  (required: a missing one must fail, not skip)
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult  # noqa: E402

@@ -14,10 +14,9 @@ import ast
 import importlib
 from pathlib import Path
 
-import pytest
 import yaml
 
-rclpy = pytest.importorskip("rclpy")
+import rclpy  # noqa: E402  (required: a missing one must fail, not skip)
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH_FILE = ROOT / "aimole_ros" / "launch" / "aimole.launch.py"

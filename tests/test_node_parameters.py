@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-rclpy = pytest.importorskip("rclpy")
+import rclpy  # noqa: E402  (required: a missing one must fail, not skip)
 
 from aimole_ros import learner_node, recorder_node, trial_plan  # noqa: E402
 from aimole_ros.parameters import Param, declare_parameters  # noqa: E402

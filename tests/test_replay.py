@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-rclpy = pytest.importorskip("rclpy")
+import rclpy  # noqa: E402  (required: a missing one must fail, not skip)
 
 from aimole_msgs.msg import LearningProgress  # noqa: E402
 from offline_learning_bag import write_learning_bag  # noqa: E402
@@ -39,7 +39,8 @@ def single_threaded_blas():
     """One BLAS thread for the learning here: on a loaded 2-core machine multi-threaded
     OpenBLAS makes each GP fit ~10x slower; the results do not depend on it (recording and
     re-run share this process)."""
-    threadpoolctl = pytest.importorskip("threadpoolctl")
+    import threadpoolctl  # pinned in requirements.lock
+
     with threadpoolctl.threadpool_limits(limits=1, user_api="blas"):
         yield
 

@@ -14,8 +14,8 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("rclpy")
-matplotlib_image = pytest.importorskip("matplotlib.image")
+import matplotlib.image as matplotlib_image  # noqa: E402  (required: fail, not skip)
+import rclpy  # noqa: E402,F401
 
 from scara_task import ArmSpec  # noqa: E402
 

@@ -208,13 +208,16 @@ class BagWriter:
         self.close()
 
     def _open_split(self) -> Writer:
-        self._writer = Writer(self.bag_dir / _STAGING / f"split_{len(self._splits)}", version=9,
-                              storage_plugin=StoragePlugin.MCAP)
-        self._writer.open()
-        self._connections = {name: self._writer.add_connection(
+        # Kept only once open with every connection: an interrupt half-way (a signal) must not
+        # leave a writer that close() cannot close.
+        writer = Writer(self.bag_dir / _STAGING / f"split_{len(self._splits)}", version=9,
+                        storage_plugin=StoragePlugin.MCAP)
+        writer.open()
+        self._connections = {name: writer.add_connection(
             name, msg_type, typestore=typestore(), offered_qos_profiles=[qos])
             for name, (msg_type, qos) in self._topics.items()}
-        return self._writer
+        self._writer = writer
+        return writer
 
     def _write_metadata(self) -> None:
         def span(start: int, end: int) -> dict[str, Any]:

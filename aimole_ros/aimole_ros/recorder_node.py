@@ -16,8 +16,13 @@ Disk space (:mod:`aimole_ros.disk_space`): the recorder refuses to start with le
 ``space_check_period`` seconds, and stops when space runs short, the bag outgrows
 ``max_bag_bytes`` (if set) or a write fails (a full disk, a file-size limit): it drops the unfinished split, keeps every closed one listed in
 ``metadata.yaml``, says so in one line and exits with code 4. ``aimole experiment`` then stops the
-trial manager (zero torque); started by the launch file, the trial manager aborts its next trial
-because the recorder has left.
+trial manager (zero torque); started by the launch file, the trial manager aborts the running
+trial because the recorder has left.
+
+A heartbeat publisher on ``/aimole/recorder_alive`` offers an automatic-liveliness lease
+(:data:`aimole_ros.topics.RECORDER_LEASE_S`): a recorder that dies however it dies (SIGKILL
+too) is noticed by the trial manager within the lease, and the trial it would not record is
+aborted.
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from datetime import datetime, timezone
 
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
+from std_msgs.msg import Empty
 
 from aimole_ros import topics
 from aimole_ros.bag import BagWriter, message_class
@@ -74,6 +80,8 @@ class RecorderNode(Node):
         for topic, (msg_type, qos) in topics.EXPERIMENT_TOPICS.items():
             self.create_subscription(message_class(msg_type), topic, self._callback_for(topic),
                                      recording_qos(qos), raw=True)
+        # Alive while this process is: the trial manager stops when the lease runs out.
+        self._heartbeat = self.create_publisher(Empty, topics.RECORDER_ALIVE, topics.RECORDER_ALIVE_QOS)
         self.create_timer(values["split_period"], lambda: self._guarded(self.bag.split))
         self.create_timer(values["space_check_period"], self._check_space)
         self.get_logger().info(

@@ -24,6 +24,11 @@ TRIAL_RESULT = "/aimole/trial_result"
 PROGRESS = "/aimole/progress"
 LEARNER_CONFIG = "/aimole/learner_config"
 RESET_SERVICE = "/scara/reset"
+#: The recorder's heartbeat (``std_msgs/msg/Empty``, never published, not recorded): its
+#: publisher only offers an automatic-liveliness lease, so that the trial manager learns within
+#: :data:`RECORDER_LEASE_S` that the recorder process died; DDS drops a killed process's
+#: subscriptions from the graph only after the participant lease (20 s by default).
+RECORDER_ALIVE = "/aimole/recorder_alive"
 
 
 def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:
@@ -47,6 +52,12 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_QOS.depth
                          durability=DurabilityPolicy.VOLATILE,
                          liveliness=LivelinessPolicy.AUTOMATIC,
                          liveliness_lease_duration=Duration(seconds=COMMAND_LEASE_S))
+RECORDER_LEASE_S = 1.0
+RECORDER_ALIVE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.VOLATILE,
+                                liveliness=LivelinessPolicy.AUTOMATIC,
+                                liveliness_lease_duration=Duration(seconds=RECORDER_LEASE_S))
 
 #: Every topic of an experiment: name -> (type string as in a bag, QoS it is published with).
 EXPERIMENT_TOPICS: dict[str, tuple[str, QoSProfile]] = {

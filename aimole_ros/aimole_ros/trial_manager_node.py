@@ -17,7 +17,8 @@ For every reference (parameter ``references``) it publishes the reference on
 Safety (:mod:`aimole_ros.safety`): an input above the torque limits, a joint outside its range,
 a tracking error above the reference's excursion plus ``tracking_error_margin``, a non-finite state, a robot silent for
 ``robot_timeout``, in realtime timing a tick without a joint state newer than the previous tick's
-within ``stale_state_limit`` samples (:mod:`aimole_ros.freshness`), or a learner silent for ``learner_timeout`` (or gone from the graph) ends the
+within ``stale_state_limit`` samples (:mod:`aimole_ros.freshness`), a learner silent for ``learner_timeout`` (or gone from the graph), or
+(with ``recorder_node``) a recorder whose heartbeat's liveliness lease ran out ends the
 trial: zero torque is commanded, the reason is logged and sent as ``TrialResult.abort_reason``
 (what was applied and measured is kept, later samples are padded as that reason says), and the
 experiment stops with exit code 1 so that an operator looks at the rig before it moves again.
@@ -47,11 +48,12 @@ from typing import Callable
 import numpy as np
 import rclpy
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
+from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Empty, Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -134,6 +136,11 @@ class TrialManagerNode(Node):
         self._input_sub = self.create_subscription(InputTrajectory, topics.INPUT_TRAJECTORY,
                                                    self._on_input, topics.LATCHED_READER_QOS)
         self.create_subscription(LearningProgress, topics.PROGRESS, self._on_progress, topics.PROGRESS_QOS)
+        self._recorder_alive = 0  # live heartbeat publishers of the recorder (DDS liveliness)
+        if self._recorder_node:
+            self.create_subscription(
+                Empty, topics.RECORDER_ALIVE, lambda _: None, topics.RECORDER_ALIVE_QOS,
+                event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_recorder_liveliness))
         self._reset_client = self.create_client(Trigger, values["reset_service"])
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self)
@@ -228,8 +235,18 @@ class TrialManagerNode(Node):
             self.command_zero()
             self.spin_for(self._sample_time)
 
+    def _on_recorder_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
+        self._recorder_alive = info.alive_count
+
+    def _raise_if_recorder_gone(self) -> None:
+        if self._recorder_node and self._recorder_alive == 0:
+            raise TrialAborted(f"recorder gone: {self._recorder_node!r} stopped asserting its "
+                               f"liveliness on {topics.RECORDER_ALIVE} (killed, or see its log)")
+
     def _recorder_subscribed(self) -> bool:
-        """True once the recorder node subscribes to every topic of the experiment."""
+        """True once the recorder node is alive and subscribes to every topic of the experiment."""
+        if self._recorder_alive == 0:
+            return False
         for topic in topics.EXPERIMENT_TOPICS:
             nodes = {info.node_name for info in self.get_subscriptions_info_by_topic(topic)}
             if self._recorder_node.lstrip("/") not in nodes:
@@ -375,6 +392,7 @@ class TrialManagerNode(Node):
             measured.append(state)
             self._raise_if_unsafe(n + 1, state, reference.positions[n])
             self._raise_if_intruder()
+            self._raise_if_recorder_gone()
 
     def _publish_result(self, reference: Reference, trial_index: int, applied: list, measured: list, reason: str) -> None:
         # A completed trial is complete and finite: padding changes only an aborted one.

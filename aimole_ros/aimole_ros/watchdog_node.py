@@ -44,6 +44,8 @@ from aimole_ros.parameters import Param, declare_parameters
 from aimole_ros.watchdog import TrialInProgress
 
 NODE_NAME = "watchdog"
+# Longest wait for the readers to acknowledge the zero command and the aborted record [s].
+_ACK_TIMEOUT_S = 1.0
 PARAMETERS = (
     Param("joint_names", list(JOINT_NAMES), "joints, in the effort controller's command order",
           kind=Parameter.Type.STRING_ARRAY),
@@ -137,14 +139,17 @@ class WatchdogNode(Node):
                  "liveliness lease with a non-zero torque commanded): watchdog commanded zero torque")
         self._command_pub.publish(effort_command_msg(np.zeros(len(self._trial.joint_names))))
         self._trial.on_command(np.zeros(len(self._trial.joint_names)))
+        # Logged once every reader (the arm, the recorder) has it: the log line means "delivered".
+        self._command_pub.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S))
         trial = self._trial.aborted_trial(cause)
         if trial is None:
             self.get_logger().error(f"{cause}; no trial was in progress")
             return
-        self._result_pub.publish(trial_result_to_msg(trial, self.get_clock().now().to_msg()))
-        self._trial.on_result(trial.reference_name, trial.trial_index)
         self.get_logger().error(f"{trial.reference_name} trial {trial.trial_index} ABORTED: "
                                 f"{trial.abort_reason}")
+        self._result_pub.publish(trial_result_to_msg(trial, self.get_clock().now().to_msg()))
+        self._result_pub.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S))
+        self._trial.on_result(trial.reference_name, trial.trial_index)
 
 
 def main(args: list[str] | None = None) -> None:
