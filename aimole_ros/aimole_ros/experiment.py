@@ -111,6 +111,7 @@ class ExperimentSettings:
     timing: str = "lockstep"
     seed: int = 0
     mode: str = ""
+    feedback: bool = False
     output: Path = field(default_factory=lambda: Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"))
     parameter_file: Path = field(default_factory=default_parameter_file)
 
@@ -119,7 +120,8 @@ class ExperimentSettings:
         overrides: dict[str, str] = {}
         if name == "learner":
             overrides = {"seed": str(self.seed), "mode": self.mode or "''",
-                         "trials_per_reference": str(self.trials)}
+                         "trials_per_reference": str(self.trials),
+                         "feedback": "true" if self.feedback else "false"}
         elif name == "trial_manager":
             overrides = {"trials_per_reference": str(self.trials), "duration": repr(float(self.duration)),
                          "timing": self.timing, "recorder_node": "recorder"}
@@ -333,6 +335,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help="lockstep (simulator steps on each command: deterministic, fast) or "
                              "realtime (sample-rate streaming, as on hardware)")
     parser.add_argument("--seed", type=int, default=0, help="learner seed")
+    parser.add_argument("--feedback", action="store_true",
+                        help="learned feedforward plus the autonomous time-varying LQR feedback: "
+                             "the learner designs a law with every learning trial's input, the "
+                             "trial manager applies it from each joint state, within the torque "
+                             "limits")
     parser.add_argument("--output", type=Path, default=None,
                         help="run folder (default: runs/<timestamp>)")
     parser.add_argument("--params-file", type=Path, default=None,
@@ -353,6 +360,7 @@ def _run_from_arguments(arguments: argparse.Namespace) -> int:
         raise SystemExit(f"aimole experiment: no parameter file {arguments.params_file}")
     settings = ExperimentSettings(list(arguments.references), arguments.trials, arguments.duration,
                                   arguments.timing, arguments.seed, arguments.mode or "")
+    settings.feedback = arguments.feedback
     settings.output = arguments.output or settings.output
     settings.parameter_file = (arguments.params_file or settings.parameter_file).resolve()
     try:

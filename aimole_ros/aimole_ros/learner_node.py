@@ -6,7 +6,10 @@ Topics (names and QoS in :mod:`aimole_ros.topics`):
   reference name is ``header.frame_id``, see :mod:`aimole_ros.conversions`). A reference with a
   new name starts a fresh ``AIMOLE`` and answers with the input for trial 0;
 * subscribes ``/aimole/trial_result`` (``aimole_msgs/TrialResult``): observed, then answered
-  with ``/aimole/progress`` and the next ``/aimole/input_trajectory``;
+  with ``/aimole/progress`` and the next ``/aimole/input_trajectory``. With the parameter
+  ``feedback`` the learner is ``AIMOLE(feedback=True)``: each learning trial's input carries the
+  LQR law designed for it (``InputTrajectory.feedback_*``), and the learner observes the torques
+  the trial manager actually applied (``TrialResult.input``: feedforward plus feedback, clipped);
 * publishes ``/aimole/learner_config`` once (JSON of mode, seed and torque limits) so that a
   bag holds everything an offline re-run needs.
 
@@ -48,6 +51,8 @@ PARAMETERS = (
           kind=Parameter.Type.DOUBLE_ARRAY),
     Param("link_lengths", None, "link lengths [m] for the needle-tip error; unset: the task's "
           "arm", kind=Parameter.Type.DOUBLE_ARRAY),
+    Param("feedback", False, "send a time-varying LQR feedback law with every learning trial's "
+          "input (AIMOLE(feedback=True)); learned from the applied torques"),
     Param("trials_per_reference", 0, "observed trials after which a reference is done (no "
           "further input); 0 for no limit", 0),
 )
@@ -70,7 +75,7 @@ def learner_config(values: dict) -> LearnerConfig:
         raise ValueError(f"torque_limits {limits} must be one positive value per joint or empty")
     return LearnerConfig(mode=values["mode"] or None, seed=int(values["seed"]),
                          input_limits=(tuple(-v for v in limits), tuple(limits)) if limits else None,
-                         input_names=joints)
+                         input_names=joints, feedback=bool(values["feedback"]))
 
 
 def check_trial(trial: TrialData, reference: Reference | None, expected_index: int) -> None:
@@ -159,9 +164,10 @@ class LearnerNode(Node):
             self.get_logger().warning(f"trial {trial.trial_index} of {trial.reference_name!r} "
                                       f"aborted ({trial.abort_reason}); not learning from it")
             return
-        if self._pending_input is not None and not np.array_equal(trial.inputs,
-                                                                  self._pending_input.inputs):
-            # observe() allows it, but on this rig it means the trial manager altered the input.
+        if self._pending_input is not None and not np.array_equal(
+                trial.inputs, self._learner.expected_input(np.array(trial.states))):
+            # observe() allows it once, but on this rig it means the trial manager altered the
+            # input (the feedforward, or the feedback law at the measured states).
             self.get_logger().warning(f"trial {trial.trial_index} applied another input than sent")
         started = time.perf_counter()
         self._learner.observe(np.array(trial.inputs), np.array(trial.states))
@@ -181,12 +187,17 @@ class LearnerNode(Node):
             f"{trial.reference_name} trial {trial.trial_index}: eps {progress.normalized_error:.4f}"
             f", tip rms {rms_mm:.3f} mm max {max_mm:.3f} mm, {progress.compute_time:.2f} s")
         if next_input is not None:
+            if self._learner.feedback_refusal is not None:
+                self.get_logger().warning(f"trial {trial.trial_index + 1} runs without feedback: "
+                                          f"{self._learner.feedback_refusal}")
             self._publish_input(trial.trial_index + 1, next_input)
 
     def _publish_input(self, trial_index: int, inputs: np.ndarray) -> None:
+        law = self._learner.feedback_law
         self._pending_input = InputTrajectoryData(
             trial_index, self._reference.name, self._joint_names, self._reference.sample_time,
-            inputs, self._learner.mode, PHASE_CODES[self._learner.phase])
+            inputs, self._learner.mode, PHASE_CODES[self._learner.phase], law,
+            self._state_names if law is not None else ())
         self._input_pub.publish(input_trajectory_to_msg(self._pending_input,
                                                         self.get_clock().now().to_msg()))
 

@@ -115,7 +115,8 @@ class RecordedExperiment:
             reference = reference_from_msg(message, names)
             self.record(reference.name).reference = reference
         elif topic == topics.INPUT_TRAJECTORY:
-            data = input_trajectory_from_msg(message, names)
+            data = input_trajectory_from_msg(message, names,
+                                             None if names is None else joint_state_names(names))
             self.record(data.reference_name).inputs.append(data)
         elif topic == topics.TRIAL_RESULT:
             trial = trial_result_from_msg(

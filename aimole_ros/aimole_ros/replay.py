@@ -8,7 +8,9 @@ Without any node running, the bag alone gives:
   built from the recorded reference and learner configuration, observes the recorded trial
   results in order (skipping aborted ones and ones the learner node rejects, as it does), and
   each input it proposes is compared with the recorded ``InputTrajectory`` for that trial. It
-  passes when every recorded input is reproduced within ``--tolerance`` (N m, max abs). Run it
+  passes when every recorded input is reproduced within ``--tolerance`` (N m, max abs) and,
+  for a feedback experiment, every recorded law and every trial's applied torques
+  (:mod:`aimole_ros.feedback_verify`; the learner observes what was applied). Run it
   with the learner's BLAS threading (``OPENBLAS_NUM_THREADS``): see :data:`DEFAULT_TOLERANCE`;
 - ``--publish``: every recorded message republished on its topic with its recorded QoS at the
   recorded pace (``--rate`` scales it), like ``ros2 bag play``; DDS discovery stays on the
@@ -29,6 +31,7 @@ import numpy as np
 from rosbags.highlevel import AnyReaderError
 
 from aimole_ros.bag import Bag, message_class, qos_from_rosbags
+from aimole_ros.feedback_verify import feedback_problems
 from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
 
 #: Default verification tolerance [N m]. The re-run is the same computation on the same data
@@ -62,7 +65,8 @@ def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
         return result
     reference = record.reference
     learner = experiment.config.learner(reference.positions, reference.sample_time)
-    proposed = {0: (learner.next_input(), learner.mode)}
+    limits = None if learner.input_limits is None else learner.input_limits[1]
+    proposed = {0: (learner.next_input(), learner.mode, learner.feedback_law)}
     last_recorded = max((data.trial_index for data in record.inputs), default=0)
     for trial in record.trials:
         if trial.trial_index >= last_recorded:
@@ -73,13 +77,16 @@ def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
         if trial.num_samples != reference.num_samples:
             continue
         learner.observe(np.array(trial.inputs), np.array(trial.states))
-        proposed[trial.trial_index + 1] = (learner.next_input(), learner.mode)
+        proposed[trial.trial_index + 1] = (learner.next_input(), learner.mode,
+                                           learner.feedback_law)
     for recorded in record.inputs:
         if recorded.trial_index not in proposed:
             result.problems.append(f"trial {recorded.trial_index}: recorded input has no "
                                    "counterpart in the re-run")
             continue
-        inputs, mode = proposed[recorded.trial_index]
+        inputs, mode, law = proposed[recorded.trial_index]
+        result.problems += [f"trial {recorded.trial_index}: {problem}" for problem in
+                            feedback_problems(recorded, law, record.trials, limits, tolerance)]
         if recorded.mode != mode:
             result.problems.append(f"trial {recorded.trial_index}: mode {recorded.mode!r} "
                                    f"recorded, {mode!r} re-run")

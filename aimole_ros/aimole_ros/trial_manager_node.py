@@ -8,13 +8,16 @@ For every reference (parameter ``references``) it publishes the reference on
    the simulator; on a real arm the same service is offered by a homing routine that drives the
    arm to its home pose and waits until it is at rest);
 3. stream one torque per sample on ``/effort_controller/commands`` (ros2_control
-   ``forward_command_controller``, joint order ``joint_names``). ``timing: lockstep`` waits for
+   ``forward_command_controller``, joint order ``joint_names``): the input's feedforward, or,
+   when the input carries a feedback law, the law applied to the joint state just received,
+   within the torque limits (:mod:`aimole_ros.feedback_streaming`). ``timing: lockstep`` waits for
    the joint state that answers each command (simulator); ``timing: realtime`` sends at the
    sample rate and samples the latest joint state at every tick (hardware);
 4. collect ``/joint_states`` by joint name into the state ``[positions, velocities]``;
 5. publish ``/aimole/trial_result``.
 
-Safety (:mod:`aimole_ros.safety`): an input above the torque limits, a joint outside its range,
+Safety (:mod:`aimole_ros.safety`): an input above the torque limits, a feedback law with
+non-finite or implausibly large gains (refused before the trial), a joint outside its range,
 a tracking error above the reference's excursion plus ``tracking_error_margin``, a non-finite state, a robot silent for
 ``robot_timeout`` or a learner silent for ``learner_timeout`` (or gone from the graph) ends the
 trial: zero torque is commanded, the reason is logged and sent as ``TrialResult.abort_reason``
@@ -52,6 +55,7 @@ from aimole_ros.conversions import (InputTrajectoryData, MessageError, Reference
                                     effort_command_msg, input_trajectory_from_msg,
                                     joint_state_names, joint_state_sample, reference_to_msg,
                                     trial_result_to_msg)
+from aimole_ros.feedback_streaming import TrialTorques, feedback_refusal
 from aimole_ros.node_main import node_arguments, raise_keyboard_interrupt
 from aimole_ros.parameters import declare_parameters
 from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references
@@ -127,7 +131,7 @@ class TrialManagerNode(Node):
 
     def _on_input(self, msg: InputTrajectory) -> None:
         try:
-            data = input_trajectory_from_msg(msg, self._joint_names)
+            data = input_trajectory_from_msg(msg, self._joint_names, self._state_names)
             check_input(data, self._references, self._trials)
         except MessageError as error:
             self.get_logger().error(f"rejected input trajectory: {error}")
@@ -253,15 +257,17 @@ class TrialManagerNode(Node):
         applied: list[np.ndarray] = []
         measured: list[np.ndarray] = []
         try:
-            inputs = np.array(self._wait_for_input(reference, trial_index).inputs)
-            reason = self._limits.check_inputs(inputs)
+            data = self._wait_for_input(reference, trial_index)
+            reason = (self._limits.check_inputs(data.inputs)
+                      or feedback_refusal(data.feedback, self._limits, self._sample_time))
             if reason is not None:
                 raise TrialAborted(reason)
+            torques = TrialTorques.of(data, self._limits.torque_limits)
             initial = self._reset_arm()
             measured.append(initial)
             self._raise_if_unsafe(0, initial)
             self._bounds = self._limits.tracking_bounds(reference.positions, initial[: len(self._joint_names)])
-            self._stream(reference, inputs, applied, measured)
+            self._stream(reference, torques, applied, measured)
         except (TrialAborted, KeyboardInterrupt) as abort:
             self.command_zero()
             cause = "interrupted (SIGINT/SIGTERM)" if isinstance(abort, KeyboardInterrupt) else str(abort)
@@ -281,11 +287,13 @@ class TrialManagerNode(Node):
         if reason is not None:
             raise TrialAborted(reason)
 
-    def _stream(self, reference: Reference, inputs: np.ndarray, applied: list, measured: list) -> None:
-        """Lockstep: wait for the state answering each command; realtime: sample at each tick."""
+    def _stream(self, reference: Reference, torques: TrialTorques, applied: list, measured: list) -> None:
+        """Lockstep: wait for the state answering each command; realtime: sample at each tick.
+        Each torque is the feedforward, or the feedback law at the state just measured."""
         start = time.monotonic()
         last_count, last_time = len(self._received_states), start
-        for n, torque in enumerate(inputs):
+        for n in range(torques.num_samples):
+            torque = torques.at(n, measured[-1])
             before = len(self._received_states)
             self._command_pub.publish(effort_command_msg(torque))
             applied.append(torque)

@@ -11,6 +11,7 @@ learner:
     torque_limits: [60.0, 25.0]    # the learner never asks for more (motor limits)
     link_lengths: [0.225, 0.175]   # needle-tip error by forward kinematics
     trials_per_reference: 15
+    feedback: false                # true: learned feedforward plus a time-varying LQR feedback law
 
 trial_manager:
   ros__parameters:

@@ -19,6 +19,9 @@ Conventions (documented here because several programs rely on them):
   lost), ``points[n].positions`` is ``r[n]`` in the order of ``joint_names``, and
   ``points[n].time_from_start`` is ``(n + 1) * sample_time`` because output sample ``n`` is the
   state reached after input sample ``n``.
+* A trial's feedback law (time-varying LQR gains and the predicted states they regulate to)
+  travels in the ``feedback_*`` fields of the trial's ``InputTrajectory`` (:mod:`.feedback`);
+  empty fields mean feedforward only.
 * The learner publishes its configuration once, transient-local, on ``/aimole/learner_config``
   as a ``std_msgs/String`` holding JSON (:class:`LearnerConfig`): with the reference, the trial
   results and the mode in every input trajectory this is everything an offline re-run of the
@@ -27,6 +30,7 @@ Conventions (documented here because several programs rely on them):
 
 from .checks import (MessageError, duration_from_seconds, joint_output_matrix, joint_state_names,
                      reorder_columns, seconds_from_duration)
+from .feedback import check_law_fits, feedback_fields, feedback_from_fields
 from .learner_config import LearnerConfig, learner_config_from_msg, learner_config_to_msg
 from .reference import Reference, reference_from_msg, reference_to_msg
 from .streaming import effort_command_msg, joint_state_sample
@@ -35,7 +39,8 @@ from .trials import (PHASE_CODES, InputTrajectoryData, TrialData, input_trajecto
 
 __all__ = [
     "PHASE_CODES", "InputTrajectoryData", "LearnerConfig", "MessageError", "Reference",
-    "TrialData", "duration_from_seconds", "effort_command_msg", "input_trajectory_from_msg",
+    "TrialData", "check_law_fits", "duration_from_seconds", "effort_command_msg",
+    "feedback_fields", "feedback_from_fields", "input_trajectory_from_msg",
     "input_trajectory_to_msg", "joint_output_matrix", "joint_state_names", "joint_state_sample",
     "learner_config_from_msg", "learner_config_to_msg", "reference_from_msg", "reference_to_msg",
     "reorder_columns", "seconds_from_duration", "trial_result_from_msg", "trial_result_to_msg",

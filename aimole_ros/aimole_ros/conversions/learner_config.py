@@ -27,14 +27,19 @@ class LearnerConfig:
         ``(low, high)`` per input, in the order of ``input_names``; None for unlimited.
     input_names : tuple of str
         Names of the inputs the limits refer to.
+    feedback : bool
+        ``AIMOLE(feedback=...)``: a time-varying LQR law with every learning trial's input.
     """
 
     mode: str | None
     seed: int
     input_limits: tuple[tuple[float, ...], tuple[float, ...]] | None
     input_names: tuple[str, ...]
+    feedback: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.feedback, bool):
+            raise MessageError(f"feedback must be true or false, got {self.feedback!r}")
         object.__setattr__(self, "input_names", tuple(_check_names(self.input_names, "input names")))
         if self.input_limits is not None:
             low, high = (tuple(float(v) for v in side) for side in self.input_limits)
@@ -54,7 +59,8 @@ class LearnerConfig:
     def learner(self, reference: np.ndarray, sample_time: float) -> AIMOLE:
         """A fresh ``AIMOLE`` for joint-space ``reference`` (the node's and the offline re-run's)."""
         return AIMOLE(reference, joint_output_matrix(self.input_names), sample_time,
-                      input_limits=self.limits_array(), mode=self.mode, seed=self.seed)
+                      input_limits=self.limits_array(), mode=self.mode, seed=self.seed,
+                      feedback=self.feedback)
 
 
 def learner_config_to_msg(config: LearnerConfig) -> String:
@@ -68,6 +74,7 @@ def learner_config_from_msg(msg: String) -> LearnerConfig:
         fields = json.loads(msg.data)
         return LearnerConfig(mode=fields["mode"], seed=int(fields["seed"]),
                              input_limits=fields["input_limits"],
-                             input_names=tuple(fields["input_names"]))
+                             input_names=tuple(fields["input_names"]),
+                             feedback=fields.get("feedback", False))  # absent: feedforward only
     except (json.JSONDecodeError, KeyError, TypeError) as error:
         raise MessageError(f"learner configuration {msg.data!r} is not valid: {error}") from error

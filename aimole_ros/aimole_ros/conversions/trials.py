@@ -6,12 +6,14 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+from aimole_core import FeedbackLaw
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from builtin_interfaces.msg import Time
 
 from .checks import (MessageError, _check_index, _check_matrix, _check_names,
                      _check_reference_name, _check_sample_time, _freeze, _header, _named_matrix,
                      _to_float_array)
+from .feedback import check_law_fits, feedback_fields, feedback_from_fields
 
 #: ``LearningProgress.PHASE_*`` / ``InputTrajectory.phase`` for the learner's phase strings.
 PHASE_CODES = {
@@ -41,6 +43,11 @@ class InputTrajectoryData:
         Learner mode that produced it.
     phase : int
         ``LearningProgress.PHASE_*`` code.
+    feedback : aimole_core.FeedbackLaw or None
+        The trial's feedback law around ``inputs`` (None: feedforward only;
+        :mod:`.feedback`).
+    state_names : tuple of str
+        Names of the law's state variables (empty without a law).
     """
 
     trial_index: int
@@ -50,6 +57,8 @@ class InputTrajectoryData:
     inputs: np.ndarray
     mode: str
     phase: int
+    feedback: FeedbackLaw | None = None
+    state_names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         names = tuple(_check_names(self.input_names, "input names"))
@@ -59,6 +68,9 @@ class InputTrajectoryData:
                 reference_name=_check_reference_name(self.reference_name), input_names=names,
                 sample_time=_check_sample_time(self.sample_time), phase=int(self.phase),
                 inputs=_check_matrix(self.inputs, None, len(names), "input trajectory"))
+        if self.feedback is not None:
+            check_law_fits(self.feedback, self.inputs, self.state_names)
+            _freeze(self, state_names=tuple(self.state_names))
 
     @property
     def num_samples(self) -> int:
@@ -85,11 +97,11 @@ def input_trajectory_to_msg(data: InputTrajectoryData, stamp: Time | None = None
         header=_header(stamp), trial_index=data.trial_index, reference_name=data.reference_name,
         input_names=list(data.input_names), sample_time=data.sample_time,
         num_samples=data.num_samples, data=_to_float_array(data.inputs), mode=data.mode,
-        phase=data.phase)
+        phase=data.phase, **feedback_fields(data.feedback, data.state_names))
 
 
-def input_trajectory_from_msg(msg: InputTrajectory, input_names: Sequence[str] | None = None
-                              ) -> InputTrajectoryData:
+def input_trajectory_from_msg(msg: InputTrajectory, input_names: Sequence[str] | None = None,
+                              state_names: Sequence[str] | None = None) -> InputTrajectoryData:
     """Decode and check an ``InputTrajectory``.
 
     Parameters
@@ -98,6 +110,8 @@ def input_trajectory_from_msg(msg: InputTrajectory, input_names: Sequence[str] |
         The received message.
     input_names : sequence of str, optional
         Input order the receiver wants (matched by name). Default: as sent.
+    state_names : sequence of str, optional
+        State order the receiver wants for the feedback law (matched by name). Default: as sent.
 
     Returns
     -------
@@ -107,11 +121,14 @@ def input_trajectory_from_msg(msg: InputTrajectory, input_names: Sequence[str] |
     ------
     MessageError
         If ``len(data) != num_samples * len(input_names)``, names do not match, a value is
-        not finite, or the sample time is not positive.
+        not finite, the sample time is not positive, or the feedback fields do not fit
+        (:func:`.feedback.feedback_from_fields`).
     """
     names, inputs = _named_matrix(msg.data, msg.num_samples, msg.input_names, input_names, "input")
+    law = feedback_from_fields(msg, inputs, names, state_names)
+    states = () if law is None else tuple(state_names or msg.feedback_state_names)
     return InputTrajectoryData(msg.trial_index, msg.reference_name, names, msg.sample_time, inputs,
-                               msg.mode, msg.phase)
+                               msg.mode, msg.phase, law, states)
 
 
 @dataclass(frozen=True)

@@ -29,3 +29,27 @@ string mode
 
 # Learner phase that produced it (one of LearningProgress.PHASE_*).
 uint8 phase
+
+# Feedback law of the trial (time-varying LQR around the feedforward, aimole_core.FeedbackLaw).
+# All four fields empty: feedforward only, data is applied as it is. Otherwise the node that
+# streams the torques applies at every sample n, from the state x(n) it has just received:
+#
+#   u(n) = clip(data(n) + clip(-K_n (x(n) - x_pred(n)), -c, c), -torque_limits, torque_limits)
+#
+# and records u in TrialResult.input. M = len(feedback_state_names); a receiver checks
+# len(feedback_gains) == N * R * M, len(feedback_states) == (N + 1) * M and
+# len(feedback_correction_limit) in (0, R), and matches states and inputs by name.
+
+# State variable names, the columns of K_n and of x_pred (e.g. joint1_position, joint1_velocity).
+string[] feedback_state_names
+
+# Gains K_n, flat: feedback_gains[(n * R + r) * M + m] = K_n[r, m] (N m per state unit: rad, rad/s).
+float64[] feedback_gains
+
+# The predicted state trajectory x_pred the law regulates to, flat time-major, N + 1 samples
+# (feedback_states[n * M + m] = x_pred_m(n); x_pred(0) is the predicted start).
+float64[] feedback_states
+
+# Largest feedback correction |u(n) - data(n)| per input channel c_r [N m], in the order of
+# input_names; empty: the correction is bounded by the torque limits only.
+float64[] feedback_correction_limit

@@ -23,7 +23,8 @@ uint32 num_samples
 # Joint names of the input channels, in the order of the columns of input.
 string[] input_names
 
-# Applied joint torques [N m], flat, time-major.
+# Applied joint torques [N m], flat, time-major: the torques commanded at each sample (with a
+# feedback law, InputTrajectory.data plus the feedback correction, clipped to the torque limits).
 float64[] input
 
 # State variable names, e.g. [joint1_position, joint2_position, joint1_velocity, joint2_velocity].
