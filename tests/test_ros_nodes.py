@@ -112,8 +112,9 @@ def test_learner_node_answers_like_aimole_offline(tmp_path):
         assert nodes.processes["learner"].poll() is None
 
 
-def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", **manager_parameters):
-    """Sim + trial manager, the probe playing the learner; returns (exit code, probe records, log)."""
+def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", laws=None, **manager_parameters):
+    """Sim + trial manager, the probe playing the learner; returns (exit code, probe records, log).
+    ``laws``: a feedback law (or None) per trial, sent with its input."""
     with NodeProcesses(tmp_path) as nodes, Probe("fake_learner") as probe:
         nodes.start_node("scara_sim", "sim_scara.scara_sim_node", noise_std=0.0, mode=timing)
         references = probe.record(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
@@ -128,8 +129,10 @@ def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", **manag
         assert probe.spin_until(lambda: len(references) >= 1, 30.0), nodes.log("trial_manager")
         reference = reference_from_msg(references[0], JOINTS)
         for index, inputs in enumerate(inputs_for_trials):
+            law = None if laws is None else laws[index]
             input_pub.publish(input_trajectory_to_msg(
-                InputTrajectoryData(index, reference.name, JOINTS, SAMPLE_TIME, inputs, "test", 0)
+                InputTrajectoryData(index, reference.name, JOINTS, SAMPLE_TIME, inputs, "test", 0,
+                                    law, STATES if law is not None else ())
             ))
             if not probe.spin_until(lambda: len(results) > index, 30.0):
                 break

@@ -164,8 +164,10 @@ class LearnerNode(Node):
             self.get_logger().warning(f"trial {trial.trial_index} of {trial.reference_name!r} "
                                       f"aborted ({trial.abort_reason}); not learning from it")
             return
-        if self._pending_input is not None and not np.array_equal(
-                trial.inputs, self._learner.expected_input(np.array(trial.states))):
+        expected = self._learner.expected_input(np.array(trial.states))
+        # the law's torques are recomputed here in another memory layout: equal to rounding
+        if self._pending_input is not None and not np.allclose(
+                trial.inputs, expected, rtol=0.0, atol=1e-12 * max(1.0, np.max(np.abs(expected)))):
             # observe() allows it once, but on this rig it means the trial manager altered the
             # input (the feedforward, or the feedback law at the measured states).
             self.get_logger().warning(f"trial {trial.trial_index} applied another input than sent")
