@@ -25,7 +25,7 @@ from aimole_ros.conversions import (InputTrajectoryData, LearnerConfig, MessageE
                                     input_trajectory_from_msg, input_trajectory_to_msg,
                                     learner_config_from_msg, learner_config_to_msg,
                                     trial_result_from_msg)
-from aimole_ros.experiment import experiment_environment
+from aimole_ros.experiment import ExperimentSettings, experiment_environment
 from aimole_ros.feedback_streaming import PLAUSIBLE_RESOLUTION, TrialTorques, feedback_refusal
 from aimole_ros.recorded_experiment import RecordedExperiment
 from aimole_ros.replay import verify_experiment
@@ -204,6 +204,21 @@ def test_trial_manager_applies_the_law_from_each_joint_state_within_the_limits(t
     np.testing.assert_allclose(applied, offline.last_applied_input, rtol=0, atol=1e-9)
 
 
+def test_in_realtime_the_law_acts_on_the_latest_joint_state_at_each_tick(tmp_path):
+    feedforward = np.zeros((COUNT, 2))
+    law = _pd_law(300.0, 20.0, _reference_states(offset=(0.3, 0.3)), feedforward,
+                  correction_limit=np.array([40.0, 30.0]))
+    code, _, results, commands, log = _run_manager(tmp_path, [feedforward], trials=1, laws=[law],
+                                                   timing="realtime")
+    assert code == 0, log
+    trial = trial_result_from_msg(results[0], JOINTS, STATES)
+    applied = np.array(trial.inputs)
+    # each sample's torque is the law at the state the manager recorded for that tick
+    np.testing.assert_allclose(applied, _by_hand(law, np.array(trial.states), TORQUE_LIMITS), rtol=0, atol=1e-12)
+    assert np.all(np.abs(applied) <= TORQUE_LIMITS) and np.isclose(applied[:, 1].max(), TORQUE_LIMITS[1])
+    assert list(commands[-1].data) == [0.0, 0.0]  # the controller is left unpowered
+
+
 def test_trial_manager_refuses_an_implausible_law_before_the_trial(tmp_path):
     feedforward = np.zeros((COUNT, 2))
     law = _pd_law(300.0, 20.0, _reference_states(), feedforward)
@@ -235,6 +250,16 @@ def test_an_abort_mid_trial_with_feedback_ends_at_zero_torque(tmp_path):
 
 
 # -- aimole experiment --feedback, end to end ------------------------------------------------
+
+def test_the_feedback_option_reaches_the_learner_node_only(tmp_path):
+    assert "--feedback" in subprocess.run(
+        [sys.executable, "-m", "aimole_ros.cli", "experiment", "--help"],
+        env=experiment_environment(), capture_output=True, text=True, timeout=60).stdout
+    on, off = (ExperimentSettings(["reach_and_inject"], feedback=flag) for flag in (True, False))
+    assert "feedback:=true" in on.node_arguments("learner", tmp_path)
+    assert "feedback:=false" in off.node_arguments("learner", tmp_path)
+    assert not any("feedback" in a for a in on.node_arguments("trial_manager", tmp_path))
+
 
 FEEDBACK_TRIALS = 5  # one probe, one first update, then three trials with a law
 
