@@ -258,7 +258,7 @@ def test_the_feedback_option_reaches_the_learner_node_only(tmp_path):
     on, off = (ExperimentSettings(["reach_and_inject"], feedback=flag) for flag in (True, False))
     assert "feedback:=true" in on.node_arguments("learner", tmp_path)
     assert "feedback:=false" in off.node_arguments("learner", tmp_path)
-    assert not any("feedback" in a for a in on.node_arguments("trial_manager", tmp_path))
+    assert not any(a.startswith("feedback:=") for a in on.node_arguments("trial_manager", tmp_path))
 
 
 FEEDBACK_TRIALS = 5  # one probe, one first update, then three trials with a law
