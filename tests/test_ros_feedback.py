@@ -27,6 +27,7 @@ from aimole_ros.conversions import (InputTrajectoryData, LearnerConfig, MessageE
                                     trial_result_from_msg)
 from aimole_ros.experiment import ExperimentSettings, experiment_environment
 from aimole_ros.feedback_streaming import PLAUSIBLE_RESOLUTION, TrialTorques, feedback_refusal
+from aimole_ros.learner_node import learner_config
 from aimole_ros.recorded_experiment import RecordedExperiment
 from aimole_ros.replay import verify_experiment
 from aimole_ros.safety import SafetyLimits
@@ -137,6 +138,13 @@ def test_the_learner_configuration_records_the_feedback_switch():
     # a configuration recorded without the field is a feedforward-only learner
     old = String(data='{"mode": null, "seed": 0, "input_limits": null, "input_names": ["joint1", "joint2"]}')
     assert learner_config_from_msg(old).feedback is False
+
+
+def test_a_feedback_learner_needs_the_torque_limits():
+    values = {"joint_names": list(JOINTS), "mode": "", "seed": 0, "feedback": True}
+    assert learner_config({**values, "torque_limits": [60.0, 25.0]}).feedback is True
+    with pytest.raises(ValueError, match="feedback needs torque_limits"):
+        learner_config({**values, "torque_limits": []})
 
 
 # -- the trial manager's checks and torques (pure) -------------------------------------------

@@ -73,6 +73,11 @@ def learner_config(values: dict) -> LearnerConfig:
     joints, limits = tuple(values["joint_names"]), [float(v) for v in values["torque_limits"]]
     if len(limits) not in (0, len(joints)) or any(v <= 0.0 for v in limits):
         raise ValueError(f"torque_limits {limits} must be one positive value per joint or empty")
+    if values["feedback"] and not limits:
+        # the trial manager clips the law's torques into the arm's limits; a learner without
+        # them would expect other torques than were applied and refuse the trials
+        raise ValueError("feedback needs torque_limits: the learner must know the limits the "
+                         "feedback law's torques are clipped into")
     return LearnerConfig(mode=values["mode"] or None, seed=int(values["seed"]),
                          input_limits=(tuple(-v for v in limits), tuple(limits)) if limits else None,
                          input_names=joints, feedback=bool(values["feedback"]))
