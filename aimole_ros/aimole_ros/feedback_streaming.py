@@ -21,8 +21,10 @@ A law is refused before the trial (:func:`feedback_refusal`) when it would not b
   Such a law only feeds measurement noise to the motors. On the task's arm (ranges 4.43 and
   4.75 rad, 60 and 25 N m, 10 ms) a position gain alone reaches the bound at 2.7e5 (joint1) and
   1.1e5 N m/rad (joint2), a velocity gain alone at 2.7e3 and 1.1e3 N m s/rad. The learner's
-  laws on the simulated arm demanded at most 2.9 % of the span at this deviation (measured on
-  the 50-sample reach_and_inject, seed 0, trials 2-4; gains up to 2.9e3 N m/rad).
+  laws through the whole stack demanded at most 3.9 % of the span at this deviation (measured
+  from the bags of ``aimole experiment --feedback --references reach_and_inject`` with
+  ``--trials 5 --duration 0.5`` and ``--trials 10 --duration 1``: gains up to 3.7e3 N m/rad and
+  65 N m s/rad).
 
 The state variables are those of :func:`aimole_ros.conversions.joint_state_names`: the joint
 positions, then the joint velocities, in the order of :attr:`SafetyLimits.joint_names`.
