@@ -295,7 +295,8 @@ def test_feedback_experiment_runs_through_ros_and_its_bag_verifies(feedback_run)
          "--output", str(run_dir / "replay")],
         env=experiment_environment(), capture_output=True, text=True, timeout=280)
     assert replay.returncode == 0, replay.stdout + replay.stderr
-    assert f"verify reach_and_inject: PASS {FEEDBACK_TRIALS} inputs compared" in replay.stdout
+    assert f"verify reach_and_inject: PASS {FEEDBACK_TRIALS} inputs compared (" in replay.stdout
+    assert "with a feedback law), max deviation 0.000e+00 N m" in replay.stdout
 
 
 @pytest.mark.timeout(600)
@@ -350,7 +351,7 @@ def test_verify_catches_a_changed_law_or_changed_applied_torques(feedback_run):
         return result.problems
 
     (result,) = verify_experiment(genuine)
-    assert not result.problems and result.compared == FEEDBACK_TRIALS
+    assert not result.problems and result.compared == FEEDBACK_TRIALS and result.laws >= 2
 
     def gain_changed(data):
         gains = np.array(data.feedback.gains)

@@ -33,12 +33,15 @@ positions, then the joint velocities, in the order of :attr:`SafetyLimits.joint_
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
 from aimole_core import FeedbackLaw
 
-from aimole_ros.conversions import InputTrajectoryData
 from aimole_ros.safety import SafetyLimits
+
+if TYPE_CHECKING:  # only the type: this module needs no message package
+    from aimole_ros.conversions import InputTrajectoryData
 
 #: Fraction of a joint's allowed range below which a position error is not trusted (module notes).
 PLAUSIBLE_RESOLUTION = 1e-4

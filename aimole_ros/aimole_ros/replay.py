@@ -50,6 +50,7 @@ class ReferenceVerification:
     compared: int = 0
     max_deviation: float = 0.0
     problems: list[str] = field(default_factory=list)
+    laws: int = 0  # compared inputs that carried a feedback law
 
     def passed(self, tolerance: float) -> bool:
         """True if every recorded input was compared and within ``tolerance``."""
@@ -76,7 +77,10 @@ def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
             continue
         if trial.num_samples != reference.num_samples:
             continue
-        learner.observe(np.array(trial.inputs), np.array(trial.states))
+        try:
+            learner.observe(np.array(trial.inputs), np.array(trial.states))
+        except ValueError:
+            continue  # the learner node rejects it too and stays as it was
         proposed[trial.trial_index + 1] = (learner.next_input(), learner.mode,
                                            learner.feedback_law)
     for recorded in record.inputs:
@@ -96,6 +100,7 @@ def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
             continue
         deviation = float(np.max(np.abs(recorded.inputs - inputs)))
         result.compared += 1
+        result.laws += recorded.feedback is not None
         result.max_deviation = max(result.max_deviation, deviation)
         if deviation > tolerance:
             result.problems.append(f"trial {recorded.trial_index}: input differs by "
@@ -220,10 +225,12 @@ def run(arguments: argparse.Namespace) -> int:
             results = verify_experiment(experiment, arguments.tolerance)
             for result in results:
                 ok = result.passed(arguments.tolerance)
+                laws = f" ({result.laws} with a feedback law)" if result.laws else ""
                 console.print(
                     f"verify {result.name}: {'[green]PASS' if ok else '[red]FAIL'}[/] "
-                    f"{result.compared} inputs compared, max deviation "
-                    f"{result.max_deviation:.3e} N m (tolerance {arguments.tolerance:.1e})")
+                    f"{result.compared} inputs compared{laws}, max deviation "
+                    f"{result.max_deviation:.3e} N m (tolerance {arguments.tolerance:.1e})",
+                    soft_wrap=True)
                 for problem in result.problems:
                     console.print(f"  - {problem}")
                 status = status or (0 if ok else 1)
