@@ -368,3 +368,18 @@ def test_verify_catches_a_changed_law_or_changed_applied_torques(feedback_run):
                for p in spoiled(change_trial=applied_changed))
     dropped = spoiled(change_input=lambda d: dataclasses.replace(d, feedback=None, state_names=()))
     assert "trial 3: feedback law not recorded, one in the re-run" in dropped
+
+
+@pytest.mark.timeout(600)
+def test_verify_reports_trials_the_learner_refuses_instead_of_failing(feedback_run):
+    """Two trials in a row that applied the previous trial's torques instead of the law's: the
+    learner refuses the second (as the node would) and verify says what it could not re-run."""
+    run_dir, completed = feedback_run
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    experiment = RecordedExperiment.from_bag(run_dir / "bag")
+    trials = experiment.references["reach_and_inject"].trials
+    for index in (2, 3):
+        trials[index] = dataclasses.replace(trials[index], inputs=trials[index - 1].inputs)
+    (result,) = verify_experiment(experiment)
+    assert not result.passed(1e-9)
+    assert "trial 4: recorded input has no counterpart in the re-run" in result.problems
