@@ -12,7 +12,9 @@ Without any node running, the bag alone gives:
   with the learner's BLAS threading (``OPENBLAS_NUM_THREADS``): see :data:`DEFAULT_TOLERANCE`;
 - ``--publish``: every recorded message republished on its topic with its recorded QoS at the
   recorded pace (``--rate`` scales it), like ``ros2 bag play``; DDS discovery stays on the
-  loopback interface unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise.
+  loopback interface unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise. The topics that
+  move an arm (:data:`aimole_ros.topics.COMMAND_TOPICS`: the torque commands and the input
+  trajectory) are left out, and the output says so, unless ``--include-commands`` is given.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from typing import Any, Sequence
 import numpy as np
 from rosbags.highlevel import AnyReaderError
 
+from aimole_ros import topics
 from aimole_ros.bag import Bag, message_class, qos_from_rosbags
 from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
 
@@ -107,9 +110,14 @@ def verify_experiment(experiment: RecordedExperiment,
             for record in experiment.references.values()]
 
 
+def left_out_topics(bag: Bag, include_commands: bool) -> list[str]:
+    """The bag's topics a playback leaves out: those that move an arm, unless included."""
+    return [] if include_commands else [name for name in bag.topics if name in topics.COMMAND_TOPICS]
+
+
 def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
-                wait_for_subscribers: float = 0.0) -> int:
-    """Republish every message of ``bag`` at its recorded pace (``rate`` x); return the count.
+                wait_for_subscribers: float = 0.0, include_commands: bool = False) -> int:
+    """Republish the messages of ``bag`` at their recorded pace (``rate`` x); return the count.
 
     Parameters
     ----------
@@ -122,6 +130,9 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
     wait_for_subscribers
         If positive: first wait up to this many seconds until every topic has a subscriber
         (discovery is not instant, and a volatile message sent before it is lost).
+    include_commands
+        Also publish the topics that move an arm (:func:`left_out_topics`); without it, no
+        publisher on them is even created.
     """
     if not rate > 0.0:
         raise ValueError(f"rate must be positive, got {rate}")
@@ -134,7 +145,10 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
     node = rclpy.create_node("aimole_replay", context=context)
     try:
         publishers = {}
+        left_out = set(left_out_topics(bag, include_commands))
         for name, info in bag.topics.items():
+            if name in left_out:
+                continue
             qos = qos_from_rosbags(info.offered_qos_profiles[0]) if info.offered_qos_profiles \
                 else 10
             publishers[name] = node.create_publisher(message_class(info.msg_type), name, qos)
@@ -144,7 +158,7 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
             time.sleep(0.05)
         time.sleep(delay)
         count, start_wall, start_log = 0, None, None
-        for raw in bag.raw_messages():
+        for raw in (bag.raw_messages(list(publishers)) if publishers else ()):
             if start_wall is None:
                 start_wall, start_log = time.monotonic(), raw.log_time_ns
             due = start_wall + (raw.log_time_ns - start_log) * 1e-9 / rate
@@ -225,8 +239,13 @@ def run(arguments: argparse.Namespace) -> int:
                 status = 1
             console.print(f"verification took {time.monotonic() - started:.1f} s")
     if arguments.publish or arguments.publish_only:
+        left_out = left_out_topics(bag, arguments.include_commands)
+        if left_out:
+            console.print(f"not publishing {', '.join(left_out)}: they move an arm "
+                          "(--include-commands publishes them too)", soft_wrap=True)
         count = publish_bag(bag, rate=arguments.rate, delay=arguments.delay,
-                            wait_for_subscribers=arguments.wait_for_subscribers)
+                            wait_for_subscribers=arguments.wait_for_subscribers,
+                            include_commands=arguments.include_commands)
         console.print(f"published {count} messages at {arguments.rate:g}x")
     return status
 
@@ -249,6 +268,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help="republish the recorded messages at their recorded pace")
     parser.add_argument("--publish-only", action="store_true",
                         help="only republish (no table, report or verification)")
+    parser.add_argument("--include-commands", action="store_true",
+                        help="with --publish: also publish the topics that move an arm "
+                             f"({', '.join(topics.COMMAND_TOPICS)}); only with no arm, or "
+                             "one that is meant to move")
     parser.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
     parser.add_argument("--delay", type=float, default=1.0,
                         help="seconds between creating the publishers and the first message")

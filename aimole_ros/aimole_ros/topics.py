@@ -34,6 +34,10 @@ LATCHED_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
 RESULT_QOS = _reliable(10, DurabilityPolicy.VOLATILE)
 PROGRESS_QOS = _reliable(100, DurabilityPolicy.VOLATILE)
 
+#: Topics whose messages move an arm: the torque commands, and the input trajectory that a trial
+#: manager executes. A replay leaves them out unless asked (``aimole replay --include-commands``).
+COMMAND_TOPICS: tuple[str, ...] = (EFFORT_COMMANDS, INPUT_TRAJECTORY)
+
 #: Every topic of an experiment: name -> (type string as in a bag, QoS it is published with).
 EXPERIMENT_TOPICS: dict[str, tuple[str, QoSProfile]] = {
     JOINT_STATES: ("sensor_msgs/msg/JointState", STREAM_QOS),
