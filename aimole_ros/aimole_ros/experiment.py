@@ -10,6 +10,7 @@ file ``config/aimole.yaml``), shows the learner's progress live, stops every pro
     <output>/report.md     the learning table and plots
     <output>/*.png         learning curve, joint tracking, tip path, tip error
     <output>/logs/         one log file per process
+    <output>/references/   the motion files learned (--reference), which the nodes read
 
 The exit code is 0 when every trial ran, and non-zero when a node failed or a trial aborted.
 
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.util
+import json
 import math
 import os
 import signal
@@ -44,7 +46,7 @@ from rich.live import Live
 from rich.table import Table
 from scara_task import REFERENCE_NAMES
 
-from aimole_ros import topics
+from aimole_ros import motion_files, topics
 from aimole_ros.conversions import PHASE_CODES
 from aimole_ros.node_main import raise_keyboard_interrupt
 
@@ -113,6 +115,7 @@ class ExperimentSettings:
     mode: str = ""
     output: Path = field(default_factory=lambda: Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"))
     parameter_file: Path = field(default_factory=default_parameter_file)
+    sample_time: float = 0.0  # 0: the parameter file's; else the motion files'
 
     def node_arguments(self, name: str, bag_dir: Path) -> list[str]:
         """``--ros-args`` of one node: the parameter file, then this run's overrides."""
@@ -124,11 +127,13 @@ class ExperimentSettings:
             overrides = {"trials_per_reference": str(self.trials), "duration": repr(float(self.duration)),
                          "timing": self.timing, "recorder_node": "recorder"}
             if self.references:
-                overrides["references"] = "[" + ",".join(self.references) + "]"
+                overrides["references"] = json.dumps(self.references)  # YAML: paths quoted
         elif name == "recorder":
             overrides = {"bag_dir": str(bag_dir)}
         elif name == "scara_sim":
             overrides = {"mode": self.timing}
+        if self.sample_time > 0.0 and name in ("trial_manager", "scara_sim"):
+            overrides["sample_time"] = repr(float(self.sample_time))
         arguments = ["--ros-args", "--params-file", str(self.parameter_file)]
         for key, value in overrides.items():
             arguments += ["-p", f"{key}:={value}"]
@@ -243,6 +248,7 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     if bag_dir.exists():
         raise ValueError(f"{bag_dir} exists already: choose a new --output folder")
     log_dir.mkdir(parents=True, exist_ok=True)
+    settings.references = motion_files.keep_motion_files(settings.references, run_dir)
     env = experiment_environment()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
     os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]  # our own progress node joins the same domain
@@ -322,8 +328,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description=__doc__.split("\n\n")[1], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument("--references", nargs="+", default=[], metavar="NAME",
                         choices=REFERENCE_NAMES,
-                        help=f"reference motions to learn, from {', '.join(REFERENCE_NAMES)} "
-                             "(default: all)")
+                        help=f"built-in reference motions to learn, from "
+                             f"{', '.join(REFERENCE_NAMES)} (default: all, unless --reference)")
+    parser.add_argument("--reference", nargs="+", default=[], type=Path, metavar="FILE",
+                        help="motion files to learn (CSV with a header): joint space t,"
+                             "joint1,joint2 (s, rad) or needle-tip path t,x,y (s, m, base "
+                             "frame); each named after its file, checked before anything starts")
     parser.add_argument("--trials", type=int, default=15, help="trials per reference, probes included")
     parser.add_argument("--duration", type=float, default=0.0,
                         help="trial length in seconds (0: each motion's own length)")
@@ -351,10 +361,23 @@ def _run_from_arguments(arguments: argparse.Namespace) -> int:
                          f"(0: each motion's own length), got {arguments.duration}")
     if arguments.params_file is not None and not arguments.params_file.is_file():
         raise SystemExit(f"aimole experiment: no parameter file {arguments.params_file}")
-    settings = ExperimentSettings(list(arguments.references), arguments.trials, arguments.duration,
+    missing = [str(path) for path in arguments.reference if not path.is_file()]
+    if missing:
+        raise SystemExit(f"aimole experiment: no motion file {', '.join(missing)}")
+    entries = list(arguments.references) + [str(path.resolve()) for path in arguments.reference]
+    settings = ExperimentSettings(entries, arguments.trials, arguments.duration,
                                   arguments.timing, arguments.seed, arguments.mode or "")
     settings.output = arguments.output or settings.output
     settings.parameter_file = (arguments.params_file or settings.parameter_file).resolve()
+    try:  # the trial manager's own checks, before any node starts or a folder is made
+        if arguments.reference:
+            settings.sample_time = motion_files.file_sample_time(arguments.reference,
+                                                                 settings.parameter_file)
+        if entries:
+            motion_files.check_motions(entries, settings.parameter_file, arguments.duration,
+                                       settings.sample_time)
+    except ValueError as error:
+        raise SystemExit(f"aimole experiment: {error}") from None
     try:
         return run_experiment(settings)
     except ValueError as error:  # e.g. the run folder holds a bag already

@@ -229,6 +229,9 @@ def write_run_report(bag_dir: str | os.PathLike[str],
                      run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     """Report of a recorded experiment: decode ``bag_dir``, write the files into ``run_dir``.
 
+    Besides the report, ``run_dir/learned/<motion>.csv`` keeps each motion's learned input
+    (:mod:`aimole_ros.learned`).
+
     Returns
     -------
     dict
@@ -239,5 +242,9 @@ def write_run_report(bag_dir: str | os.PathLike[str],
     ValueError
         If the bag holds no experiment (no AI-MOLE topic, or trials without their reference).
     """
+    from aimole_ros.learned import write_learned_inputs  # it builds on this module
+
     experiment = RecordedExperiment.from_bag(bag_dir)
-    return write_report(experiment, run_dir, source=str(bag_dir))
+    summary = write_report(experiment, run_dir, source=str(bag_dir))
+    write_learned_inputs(experiment, run_dir)
+    return summary

@@ -54,7 +54,7 @@ from aimole_ros.conversions import (InputTrajectoryData, MessageError, Reference
                                     trial_result_to_msg)
 from aimole_ros.node_main import node_arguments, raise_keyboard_interrupt
 from aimole_ros.parameters import declare_parameters
-from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references
+from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references, planning_arm
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
 
 NODE_NAME = "trial_manager"
@@ -93,7 +93,7 @@ class TrialManagerNode(Node):
         self._sample_time = float(values["sample_time"])
         self._references = experiment_references(
             list(values["references"]), self._sample_time, float(values["duration"]),
-            self._joint_names, self._limits)
+            self._joint_names, self._limits, planning_arm(values))
         self._robot_timeout = float(values["robot_timeout"])
         self._learner_timeout = float(values["learner_timeout"])
         self._startup_timeout = float(values["startup_timeout"])

@@ -14,7 +14,7 @@ learner:
 
 trial_manager:
   ros__parameters:
-    references: [workspace_sweep, reach_and_inject, fast_small_circles]
+    references: [workspace_sweep, reach_and_inject, fast_small_circles]   # or paths of .csv motion files
     trials_per_reference: 15
     duration: 0.0                  # 0 = each motion's own length (3 s)
     sample_time: 0.01
@@ -23,6 +23,9 @@ trial_manager:
     torque_limits: [60.0, 25.0]
     joint_lower_limits: [-2.2166, -2.3736]   # 5 degrees inside the end stops
     joint_upper_limits: [2.2166, 2.3736]
+    joint_speed_limits: [7.9, 12.6]            # a motion file may ask for no more (rad/s)
+    joint_acceleration_limits: [50.0, 200.0]   # nor for more (rad/s^2)
+    reference_joint_margin: 0.05               # a motion file stays this far inside the range (rad)
     tracking_error_margin: 0.5     # abort when a joint is this much further off than the motion spans
     robot_timeout: 2.0
     learner_timeout: 600.0          # a GP update can take minutes on a small PC; a dead learner

@@ -10,7 +10,7 @@ from .arm import HOME_POSE, JOINT_NAMES, ArmSpec, Geometry
 from .kinematics import forward_kinematics, inverse_kinematics, tip_jacobian, workspace_radius
 from .metrics import tip_distance_mm, tip_error_mm
 from .reference_files import (FileReference, ReferenceFileError, continuous_inverse_kinematics,
-                              load_reference_file)
+                              load_reference_file, read_csv_rows, uniform_sample_time)
 from .references import DEFAULT_DURATION, REFERENCE_NAMES, check_reference, reference_motions
 
 __all__ = [
@@ -27,9 +27,11 @@ __all__ = [
     "forward_kinematics",
     "inverse_kinematics",
     "load_reference_file",
+    "read_csv_rows",
     "reference_motions",
     "tip_distance_mm",
     "tip_error_mm",
     "tip_jacobian",
+    "uniform_sample_time",
     "workspace_radius",
 ]

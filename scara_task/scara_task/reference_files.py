@@ -57,7 +57,7 @@ _STEP_TOLERANCE = 1e-6
 
 
 class ReferenceFileError(ValueError):
-    """A reference file that is refused: one line naming the file, the line and the reason.
+    """A motion file that is refused: one line naming the file, the line and the reason.
 
     Parameters
     ----------
@@ -139,8 +139,29 @@ def continuous_inverse_kinematics(tip: np.ndarray, spec: ArmSpec | None = None,
     return q
 
 
-def _read_rows(path: Path) -> tuple[list[str], list[int], np.ndarray]:
-    """Header (stripped names), the file line of each row and the numeric rows of a CSV file."""
+def read_csv_rows(path: str | os.PathLike[str]) -> tuple[list[str], list[int], np.ndarray]:
+    """Header and numeric rows of a CSV file with a header line (blank lines skipped).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+
+    Returns
+    -------
+    header : list of str
+        Column names, stripped.
+    lines : list of int
+        File line of each row (the header is line 1).
+    rows : ndarray, shape (rows, columns)
+        The finite values.
+
+    Raises
+    ------
+    ReferenceFileError
+        If the file cannot be read or a row is not one finite number per column.
+    """
+    path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8") as stream:
             lines = list(csv.reader(stream))
@@ -163,11 +184,8 @@ def _read_rows(path: Path) -> tuple[list[str], list[int], np.ndarray]:
         if not all(math.isfinite(v) for v in values):
             raise ReferenceFileError(path, number, "values must be finite (no NaN or infinity)")
         rows.append((number, values))
-    if len(rows) < MIN_SAMPLES + 1:
-        raise ReferenceFileError(path, None, f"{len(rows)} rows: a motion needs the start row "
-                                 f"and at least {MIN_SAMPLES} samples after it")
     numbers = [number for number, _ in rows]
-    return header, numbers, np.array([values for _, values in rows])
+    return header, numbers, np.array([values for _, values in rows]).reshape(-1, len(header))
 
 
 def _layout(path: Path, header: list[str], joint_names: Sequence[str]) -> tuple[str, list[int]]:
@@ -186,7 +204,29 @@ def _layout(path: Path, header: list[str], joint_names: Sequence[str]) -> tuple[
                              "(needle tip, m)")
 
 
-def _sample_time(path: Path, t: np.ndarray, lines: list[int]) -> float:
+def uniform_sample_time(path: str | os.PathLike[str], t: np.ndarray, lines: Sequence[int]) -> float:
+    """The sample time of a time column that must be uniform.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file, for the error message.
+    t : ndarray, shape (rows,)
+        Times [s], at least two.
+    lines : sequence of int
+        File line of each time.
+
+    Returns
+    -------
+    float
+        The first step, to 12 significant digits (decimal times carry rounding).
+
+    Raises
+    ------
+    ReferenceFileError
+        If ``t`` does not increase or a step differs from the first.
+    """
+    path = Path(path)
     steps = np.diff(t)
     step = steps[0]
     if not step > 0.0:
@@ -197,7 +237,6 @@ def _sample_time(path: Path, t: np.ndarray, lines: list[int]) -> float:
         raise ReferenceFileError(path, lines[n + 1], f"t steps by {steps[n]:.6g} s from the row "
                                  f"before, the first step is {step:.6g} s: sampling must be "
                                  "uniform")
-    # Decimal times in a file carry rounding: 12 significant digits give the intended step.
     return float(f"{step:.12g}")
 
 
@@ -277,9 +316,12 @@ def load_reference_file(path: str | os.PathLike[str], spec: ArmSpec | None = Non
     path, spec = Path(path), spec or ArmSpec()
     if len(joint_names) != 2:
         raise ValueError(f"the arm has two joints, got joint names {list(joint_names)}")
-    header, lines, rows = _read_rows(path)
+    header, lines, rows = read_csv_rows(path)
     space, columns = _layout(path, header, joint_names)
-    sample_time = _sample_time(path, rows[:, 0], lines)
+    if len(rows) < MIN_SAMPLES + 1:
+        raise ReferenceFileError(path, None, f"{len(rows)} rows: a motion needs the start row "
+                                 f"and at least {MIN_SAMPLES} samples after it")
+    sample_time = uniform_sample_time(path, rows[:, 0], lines)
     values = rows[:, columns]
     tip = values if space == "tip" else None
     if tip is not None:
