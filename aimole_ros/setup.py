@@ -26,6 +26,7 @@ setup(
         "learner = aimole_ros.learner_node:main",
         "trial_manager = aimole_ros.trial_manager_node:main",
         "recorder = aimole_ros.recorder_node:main",
+        "learned_input = aimole_ros.learned_input_node:main",
         "aimole = aimole_ros.cli:main",
     ]},
 )

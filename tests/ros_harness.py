@@ -120,3 +120,12 @@ def wait_for_subscriber(probe: Probe, publisher: Any, timeout: float = 20.0) -> 
     assert probe.spin_until(lambda: publisher.get_subscription_count() > 0, timeout), (
         f"nobody subscribed to {publisher.topic_name} within {timeout} s"
     )
+
+
+def run_aimole(*arguments: str, timeout: float) -> subprocess.CompletedProcess:
+    """Run the ``aimole`` command as a user does (``python -m aimole_ros.cli``), to its end."""
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "aimole_ros.cli", *arguments],
+                          env=experiment.experiment_environment(), capture_output=True,
+                          text=True, timeout=timeout)

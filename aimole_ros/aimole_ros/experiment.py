@@ -59,7 +59,7 @@ NODES: tuple[tuple[str, str], ...] = (
 )
 #: Stop order: the trial manager first (it commands zero torque), the recorder last but one so
 #: that it still sees that command, the simulator last.
-STOP_ORDER = ("trial_manager", "learner", "recorder", "scara_sim")
+STOP_ORDER = ("trial_manager", "learner", "learned_input", "recorder", "scara_sim")
 
 _PHASE_NAMES = {code: name for name, code in PHASE_CODES.items()}
 # How long a process may take to exit after SIGINT before it gets SIGTERM, then SIGKILL [s].
@@ -116,6 +116,8 @@ class ExperimentSettings:
     output: Path = field(default_factory=lambda: Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"))
     parameter_file: Path = field(default_factory=default_parameter_file)
     sample_time: float = 0.0  # 0: the parameter file's; else the motion files'
+    nodes: tuple[tuple[str, str], ...] = NODES  # the processes to start, in order
+    extra_parameters: dict[str, dict[str, str]] = field(default_factory=dict)  # per node
 
     def node_arguments(self, name: str, bag_dir: Path) -> list[str]:
         """``--ros-args`` of one node: the parameter file, then this run's overrides."""
@@ -134,6 +136,7 @@ class ExperimentSettings:
             overrides = {"mode": self.timing}
         if self.sample_time > 0.0 and name in ("trial_manager", "scara_sim"):
             overrides["sample_time"] = repr(float(self.sample_time))
+        overrides.update(self.extra_parameters.get(name, {}))
         arguments = ["--ros-args", "--params-file", str(self.parameter_file)]
         for key, value in overrides.items():
             arguments += ["-p", f"{key}:={value}"]
@@ -268,7 +271,7 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     executor.add_node(watcher)
     failure: tuple[str, int] | None = None
     try:
-        for name, module in NODES:
+        for name, module in settings.nodes:
             if name == "trial_manager":
                 # Volatile progress messages sent before our subscription matched would be lost:
                 # let discovery pair us with the learner before the first trial can start.
@@ -348,6 +351,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--params-file", type=Path, default=None,
                         help="node parameter file (default: the package's config/aimole.yaml), "
                              "e.g. with the safety limits of another arm")
+    parser.add_argument("--resume", type=Path, default=None, metavar="RUN",
+                        help="continue learning every unfinished motion of the run folder RUN "
+                             "from its recorded trials (up to --trials each), with its learner "
+                             "mode and seed; recorded in a new run folder")
     parser.set_defaults(func=_run_from_arguments)
     return parser
 
@@ -370,6 +377,8 @@ def _run_from_arguments(arguments: argparse.Namespace) -> int:
     settings.output = arguments.output or settings.output
     settings.parameter_file = (arguments.params_file or settings.parameter_file).resolve()
     try:  # the trial manager's own checks, before any node starts or a folder is made
+        if arguments.resume is not None:
+            return _resume(settings, arguments)
         if arguments.reference:
             settings.sample_time = motion_files.file_sample_time(arguments.reference,
                                                                  settings.parameter_file)
@@ -382,3 +391,23 @@ def _run_from_arguments(arguments: argparse.Namespace) -> int:
         return run_experiment(settings)
     except ValueError as error:  # e.g. the run folder holds a bag already
         raise SystemExit(f"aimole experiment: {error}") from None
+
+
+def _resume(settings: ExperimentSettings, arguments: argparse.Namespace) -> int:
+    """``--resume``: the run's unfinished motions, continued (see :mod:`aimole_ros.resume`)."""
+    from aimole_ros.resume import resume_settings
+
+    if settings.references:
+        raise ValueError("--resume continues the run's own motions: give no --references or "
+                         "--reference with it")
+    plan = resume_settings(settings, arguments.resume)
+    console = Console()
+    if plan.finished:
+        console.print(f"already done ({settings.trials} trials): {', '.join(plan.finished)}")
+    if not plan.entries:
+        console.print("nothing to resume")
+        return 0
+    console.print("resuming " + ", ".join(
+        f"{Path(entry).stem} at trial {first + 1}"
+        for entry, first in zip(plan.entries, plan.first_trials)), soft_wrap=True)
+    return run_experiment(settings)

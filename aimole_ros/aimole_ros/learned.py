@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from aimole_core.metrics import error_norm
 from scara_task import ReferenceFileError, read_csv_rows, uniform_sample_time
 
 from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
@@ -63,7 +64,7 @@ def learned_input(record: ReferenceRecord, joint_names: tuple[str, ...]) -> Lear
     """
     if record.reference is None or not record.completed_trials:
         return None
-    errors = [float(np.linalg.norm(record.reference.positions - measured_outputs(trial, joint_names)))
+    errors = [error_norm(record.reference.positions, measured_outputs(trial, joint_names))
               for trial in record.completed_trials]
     best = record.completed_trials[len(errors) - 1 - int(np.argmin(errors[::-1]))]
     return LearnedInput(record.name, best.trial_index, best.sample_time, tuple(best.input_names),

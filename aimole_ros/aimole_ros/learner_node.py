@@ -14,6 +14,10 @@ Every message is checked before it touches the learner: names are matched by nam
 finite values, the reference name and the trial index (must be the next one expected). A bad
 message is answered with a logged error; the learner is not updated and the node keeps running.
 Aborted trials are logged and not learned from.
+
+With ``resume_bag`` set (``aimole experiment --resume``), a reference recorded in that bag
+continues from its recorded trials (:func:`aimole_ros.resume.resumed_learner`): the first input
+is the one the learner would have sent after the last of them, for the trial that follows.
 """
 
 from __future__ import annotations
@@ -50,6 +54,8 @@ PARAMETERS = (
           "arm", kind=Parameter.Type.DOUBLE_ARRAY),
     Param("trials_per_reference", 0, "observed trials after which a reference is done (no "
           "further input); 0 for no limit", 0),
+    Param("resume_bag", "", "bag of a run to continue: its references start from their "
+          "recorded trials (empty: every reference starts afresh)"),
 )
 
 
@@ -112,6 +118,14 @@ class LearnerNode(Node):
         self._reference: Reference | None = None
         self._learner: AIMOLE | None = None
         self._pending_input: InputTrajectoryData | None = None
+        self._resume = None
+        if values["resume_bag"]:
+            from aimole_ros.recorded_experiment import RecordedExperiment  # rosbags: only here
+
+            self._resume = RecordedExperiment.from_bag(values["resume_bag"])
+            if self._resume.config != self._config:
+                raise ValueError(f"resume_bag: recorded learner configuration "
+                                 f"{self._resume.config} differs from this one {self._config}")
 
         self._input_pub = self.create_publisher(InputTrajectory, topics.INPUT_TRAJECTORY,
                                                 topics.LATCHED_QOS)
@@ -146,11 +160,21 @@ class LearnerNode(Node):
                 raise MessageError(f"{reference.name!r} differs from the reference being learned "
                                    "under that name (a new motion needs a new name)")
             return  # re-delivered
-        self._learner = self._config.learner(reference.positions, reference.sample_time)
+        resumed = None
+        if self._resume is not None:
+            from aimole_ros.resume import resumed_learner
+
+            resumed = resumed_learner(self._resume, self._config, reference)
+        if resumed is None:
+            first, self._learner = 0, self._config.learner(reference.positions, reference.sample_time)
+            inputs = self._learner.next_input()
+        else:
+            self._learner, first, inputs = resumed
         self._reference = reference
         self.get_logger().info(f"new reference {reference.name!r}: {reference.num_samples} "
-                               f"samples at {reference.sample_time} s, mode {self._learner.mode}")
-        self._publish_input(0, self._learner.next_input())
+                               f"samples at {reference.sample_time} s, mode {self._learner.mode}"
+                               + (f", resumed at trial {first}" if first else ""))
+        self._publish_input(first, inputs)
 
     def _learn(self, trial: TrialData) -> None:
         """Observe one trial, report progress and publish the next input."""

@@ -28,10 +28,12 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from aimole_core import AIMOLE
 from rosbags.highlevel import AnyReaderError
 
 from aimole_ros import topics
 from aimole_ros.bag import Bag, message_class, qos_from_rosbags
+from aimole_ros.conversions import LearnerConfig
 from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
 
 #: Default verification tolerance [N m]. The re-run is the same computation on the same data
@@ -56,6 +58,63 @@ class ReferenceVerification:
         return not self.problems and self.compared > 0 and self.max_deviation <= tolerance
 
 
+def learnable_trials(record: ReferenceRecord, until: int | None = None) -> list:
+    """The recorded trials the learner node learned from, in order.
+
+    It learns only from the trial it waits for (the next index), run to the end, with the
+    reference's samples; an aborted trial ends the run, so these are trials ``0, 1, ...``.
+
+    Parameters
+    ----------
+    record : ReferenceRecord
+        What was recorded for the reference.
+    until : int, optional
+        Only trials with a smaller index.
+
+    Returns
+    -------
+    list of TrialData
+    """
+    learned = []
+    for trial in record.trials:
+        if until is not None and trial.trial_index >= until:
+            break
+        if (trial.aborted or trial.trial_index != len(learned) or record.reference is None
+                or trial.num_samples != record.reference.num_samples):
+            continue
+        learned.append(trial)
+    return learned
+
+
+def rebuild_learner(record: ReferenceRecord, config: LearnerConfig,
+                    until: int | None = None) -> tuple[AIMOLE, dict[int, tuple[np.ndarray, str]]]:
+    """A fresh ``AIMOLE`` that observes the recorded trials as the learner node did.
+
+    Parameters
+    ----------
+    record : ReferenceRecord
+        What was recorded for the reference (its reference must be recorded).
+    config : LearnerConfig
+        The learner's recorded configuration.
+    until : int, optional
+        Observe only trials with a smaller index.
+
+    Returns
+    -------
+    learner : aimole_core.AIMOLE
+        After the last observed trial; ``learner.num_trials`` is the next trial's index.
+    proposed : dict of int to (ndarray, str)
+        The input (and mode) it proposes for each trial index, the next one included.
+    """
+    reference = record.reference
+    learner = config.learner(reference.positions, reference.sample_time)
+    proposed = {0: (learner.next_input(), learner.mode)}
+    for trial in learnable_trials(record, until):
+        learner.observe(np.array(trial.inputs), np.array(trial.states))
+        proposed[trial.trial_index + 1] = (learner.next_input(), learner.mode)
+    return learner, proposed
+
+
 def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
                      tolerance: float) -> ReferenceVerification:
     """Re-run ``AIMOLE`` on one reference's recorded trials; compare its inputs with the bag's."""
@@ -63,20 +122,9 @@ def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
     if record.reference is None or experiment.config is None:
         result.problems.append("reference or learner configuration not recorded")
         return result
-    reference = record.reference
-    learner = experiment.config.learner(reference.positions, reference.sample_time)
-    proposed = {0: (learner.next_input(), learner.mode)}
     last_recorded = max((data.trial_index for data in record.inputs), default=0)
-    for trial in record.trials:
-        if trial.trial_index >= last_recorded:
-            break  # what it would propose next was not recorded: nothing to compare
-        # The learner node learns only from the trial it waits for, run to the end.
-        if trial.aborted or trial.trial_index != learner.num_trials:
-            continue
-        if trial.num_samples != reference.num_samples:
-            continue
-        learner.observe(np.array(trial.inputs), np.array(trial.states))
-        proposed[trial.trial_index + 1] = (learner.next_input(), learner.mode)
+    # what it would propose after the last recorded input was not recorded: nothing to compare
+    _, proposed = rebuild_learner(record, experiment.config, until=last_recorded)
     for recorded in record.inputs:
         if recorded.trial_index not in proposed:
             result.problems.append(f"trial {recorded.trial_index}: recorded input has no "

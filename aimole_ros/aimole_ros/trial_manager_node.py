@@ -94,6 +94,9 @@ class TrialManagerNode(Node):
         self._references = experiment_references(
             list(values["references"]), self._sample_time, float(values["duration"]),
             self._joint_names, self._limits, planning_arm(values))
+        self._first_trials = [int(v) for v in values["first_trials"]] or [0] * len(self._references)
+        if len(self._first_trials) != len(self._references) or any(v < 0 for v in self._first_trials):
+            raise ValueError(f"first_trials {self._first_trials} must be one index >= 0 per reference")
         self._robot_timeout = float(values["robot_timeout"])
         self._learner_timeout = float(values["learner_timeout"])
         self._startup_timeout = float(values["startup_timeout"])
@@ -189,9 +192,9 @@ class TrialManagerNode(Node):
             return EXIT_NO_PEERS
         self.get_logger().info(f"starting {self._trials} trials x "
                                f"{[ref.name for ref in self._references]} ({self._timing})")
-        for reference in self._references:
+        for reference, first in zip(self._references, self._first_trials):
             self._reference_pub.publish(reference_to_msg(reference, self.get_clock().now().to_msg()))
-            for trial_index in range(self._trials):
+            for trial_index in range(first, self._trials):
                 try:
                     self._run_trial(reference, trial_index)
                 except TrialAborted as abort:

@@ -23,6 +23,8 @@ PARAMETERS = (
           "(scara_task.reference_motions) or paths of CSV files (scara_task.load_reference_file)",
           kind=_STRINGS),
     Param("trials_per_reference", 15, "trials per reference, probes included", 1),
+    Param("first_trials", None, "trial index each reference starts at (a resumed run); unset: 0",
+          kind=Parameter.Type.INTEGER_ARRAY),
     Param("duration", 0.0, "trial length [s], 0 for the motions' own length", 0.0),
     Param("sample_time", 0.01, "sample time [s]", 1e-4, 1.0),
     Param("timing", "lockstep", "lockstep (simulator) or realtime (hardware)"),

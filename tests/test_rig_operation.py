@@ -1,0 +1,143 @@
+"""Operating a rig through real processes and loopback DDS: motions from CSV files learned end
+to end, refused files, the learned input kept and executed, an experiment resumed."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from reference_csv import joint_motion, tip_motion, write_csv
+from ros_harness import run_aimole
+
+from aimole_ros.learned import read_learned_input
+from aimole_ros.recorded_experiment import RecordedExperiment
+from aimole_ros.replay import DEFAULT_TOLERANCE
+
+TRIALS = 4
+JOINTS = ("joint1", "joint2")
+pytestmark = pytest.mark.timeout(300)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory) -> dict[str, Path]:
+    """A joint-space and a needle-tip motion file, 0.6 s each (60 samples)."""
+    folder = tmp_path_factory.mktemp("motions")
+    t, q = joint_motion(duration=0.6)
+    t_tip, tip = tip_motion(duration=0.6)
+    return {"wave": write_csv(folder / "wave.csv", ("t", "joint2", "joint1"), t, q[:, ::-1]),
+            "circle": write_csv(folder / "circle.csv", ("t", "x", "y"), t_tip, tip)}
+
+
+@pytest.fixture(scope="module")
+def learned_run(files, tmp_path_factory) -> tuple[Path, str]:
+    """Both files learned for a few trials by ``aimole experiment --reference``."""
+    run_dir = tmp_path_factory.mktemp("learned") / "run"
+    done = run_aimole("experiment", "--reference", str(files["wave"]), str(files["circle"]),
+                      "--trials", str(TRIALS), "--output", str(run_dir), timeout=280)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return run_dir, done.stdout
+
+
+def test_a_joint_space_and_a_tip_space_file_are_learned_end_to_end(files, learned_run):
+    run_dir, output = learned_run
+    for name in files:
+        for trial in range(1, TRIALS + 1):
+            assert f"{name} trial {trial}: eps" in output, output
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert list(summary) == ["wave", "circle"]
+    for name, path in files.items():
+        errors = summary[name]["normalized_errors"]
+        # learning, not only probing: a trial the learner proposed beats the first
+        assert len(errors) == TRIALS and min(errors[1:]) < errors[0], (name, errors)
+        # the run folder keeps the motion the nodes learned
+        assert (run_dir / "references" / f"{name}.csv").read_text() == path.read_text()
+
+
+def test_the_learned_input_of_each_motion_is_kept_in_the_run_folder(files, learned_run):
+    run_dir, _ = learned_run
+    experiment = RecordedExperiment.from_bag(run_dir / "bag")
+    for name in files:
+        learned = read_learned_input(run_dir / "learned" / f"{name}.csv", JOINTS)
+        record = experiment.references[name]
+        errors = json.loads((run_dir / "summary.json").read_text())[name]["normalized_errors"]
+        trial = record.completed_trials[int(np.argmin(errors))]  # the smallest ||r - y||
+        np.testing.assert_array_equal(learned.inputs, trial.inputs)  # bit for bit
+        assert learned.sample_time == record.reference.sample_time
+
+
+@pytest.mark.parametrize("case", ["outside_the_range", "missing"])
+def test_a_bad_motion_file_is_refused_before_anything_starts(tmp_path, case):
+    if case == "missing":
+        path, message = tmp_path / "nothing.csv", "no motion file"
+    else:
+        t, q = joint_motion(duration=0.6, amplitude=(3.0, 0.0))
+        path = write_csv(tmp_path / "far.csv", ("t", "joint1", "joint2"), t, q)
+        message = "far.csv line 21: joint1 at 2.2152 rad is outside [-2.1666, 2.1666] rad"
+    run_dir = tmp_path / "run"
+    done = run_aimole("experiment", "--reference", str(path), "--output", str(run_dir),
+                      timeout=60)
+    assert done.returncode != 0
+    assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "Traceback" not in done.stderr and not run_dir.exists()
+
+
+def test_execute_reproduces_the_learned_tip_error(learned_run, tmp_path):
+    run_dir, _ = learned_run
+    summary = json.loads((run_dir / "summary.json").read_text())["circle"]
+    # the tip error of the trial whose input was kept (the smallest ||r - y||)
+    learned_rms = summary["tip_rms_mm"][int(np.argmin(summary["normalized_errors"]))]
+    execution = tmp_path / "execution"
+    done = run_aimole("execute", str(run_dir), "--motion", "circle", "--repeat", "2",
+                      "--output", str(execution), timeout=200)
+    assert done.returncode == 0, done.stdout + done.stderr
+    record = RecordedExperiment.from_bag(execution / "bag").references["circle"]
+    learned = read_learned_input(run_dir / "learned" / "circle.csv", JOINTS)
+    assert [trial.trial_index for trial in record.completed_trials] == [0, 1]
+    for data in record.inputs:  # the learner's input, unchanged, every repetition
+        np.testing.assert_array_equal(data.inputs, learned.inputs)
+    executed = json.loads((execution / "summary.json").read_text())["circle"]["tip_rms_mm"]
+    for repetition, rms in enumerate(executed, start=1):
+        assert f"circle trial {repetition}: eps" in done.stdout and f"tip RMS {rms:.3f} mm" in \
+            done.stdout
+        assert learned_rms / 2 <= rms <= 2 * learned_rms, (rms, learned_rms)
+
+
+def test_execute_refuses_a_motion_that_was_not_learned(learned_run, tmp_path):
+    run_dir, _ = learned_run
+    done = run_aimole("execute", str(run_dir), "--motion", "nope", "--output",
+                      str(tmp_path / "x"), timeout=60)
+    assert done.returncode != 0 and "no learned input" in done.stderr
+    assert "learned motions there: ['circle', 'wave']" in done.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_resume_gives_the_same_next_input_as_an_uninterrupted_run(files, learned_run, tmp_path):
+    """A run of the wave stopped after 2 trials, resumed: its input for trial 3 is the one the
+    uninterrupted run (same seed) sent for trial 3."""
+    run_dir, _ = learned_run
+    stopped, resumed = tmp_path / "stopped", tmp_path / "resumed"
+    done = run_aimole("experiment", "--reference", str(files["wave"]), "--trials", "2",
+                      "--output", str(stopped), timeout=200)
+    assert done.returncode == 0, done.stdout + done.stderr
+    nothing = run_aimole("experiment", "--resume", str(stopped), "--trials", "2", "--output",
+                         str(resumed), timeout=60)
+    assert nothing.returncode == 0 and "nothing to resume" in nothing.stdout
+    assert not resumed.exists()
+
+    done = run_aimole("experiment", "--resume", str(stopped), "--trials", "3", "--output",
+                      str(resumed), timeout=200)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "resuming wave at trial 3" in done.stdout
+    record = RecordedExperiment.from_bag(resumed / "bag").references["wave"]
+    assert [trial.trial_index for trial in record.trials] == [2]
+    first = record.inputs[0]
+    assert first.trial_index == 2
+    uninterrupted = {data.trial_index: data for data in
+                     RecordedExperiment.from_bag(run_dir / "bag").references["wave"].inputs}
+    assert first.mode == uninterrupted[2].mode
+    deviation = np.max(np.abs(first.inputs - uninterrupted[2].inputs))
+    assert deviation <= DEFAULT_TOLERANCE, deviation
+    # and it is not the input of an earlier trial: the learner did continue
+    assert np.max(np.abs(first.inputs - uninterrupted[1].inputs)) > 1e-3
