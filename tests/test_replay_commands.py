@@ -3,7 +3,6 @@ leaves out the torque commands and the input trajectories unless ``--include-com
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -18,8 +17,8 @@ from std_msgs.msg import Float64MultiArray
 from aimole_ros import topics
 from aimole_ros.bag import BagWriter
 from aimole_ros.conversions import InputTrajectoryData, effort_command_msg, input_trajectory_to_msg
+from aimole_ros.experiment import experiment_environment
 
-ROOT = Path(__file__).resolve().parents[1]
 COUNT = 20  # joint states and commands in the bag
 pytestmark = pytest.mark.timeout(120)
 
@@ -51,14 +50,10 @@ def _replay(bag_dir: Path, *extra: str) -> tuple[str, dict[str, int], int]:
                     for name, message_type in ((topics.JOINT_STATES, JointState),
                                                (topics.EFFORT_COMMANDS, Float64MultiArray),
                                                (topics.INPUT_TRAJECTORY, InputTrajectory))}
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(
-            [str(ROOT / p) for p in ("aimole_core", "scara_task", "sim_scara", "aimole_ros")]
-            + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
         player = subprocess.Popen(
             [sys.executable, "-m", "aimole_ros.replay", str(bag_dir), "--publish-only",
              "--rate", "5", "--delay", "0.5", "--wait-for-subscribers", "30", *extra],
-            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            env=experiment_environment(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         command_publishers = 0
         try:
             def finished() -> bool:
