@@ -4,6 +4,8 @@ to end, refused files, the learned input kept and executed, an experiment resume
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -141,3 +143,30 @@ def test_resume_gives_the_same_next_input_as_an_uninterrupted_run(files, learned
     assert deviation <= DEFAULT_TOLERANCE, deviation
     # and it is not the input of an earlier trial: the learner did continue
     assert np.max(np.abs(first.inputs - uninterrupted[1].inputs)) > 1e-3
+
+
+def test_the_commands_are_listed_with_their_options():
+    top = run_aimole("--help", timeout=60)
+    assert top.returncode == 0 and "execute" in top.stdout
+    execute = run_aimole("execute", "--help", timeout=60)
+    for option in ("--motion", "--repeat", "--no-sim", "--output"):
+        assert option in execute.stdout
+    experiment = run_aimole("experiment", "--help", timeout=60)
+    assert "--reference FILE" in experiment.stdout and "--resume RUN" in experiment.stdout
+    replay = run_aimole("replay", "--help", timeout=60)
+    assert "--include-commands" in replay.stdout
+    node = subprocess.run([sys.executable, "-m", "aimole_ros.learned_input_node", "--help"],
+                          capture_output=True, text=True, timeout=60)
+    assert node.returncode == 0
+    for param in ("input_file", "trials_per_reference", "joint_names"):
+        assert f"  {param} (" in node.stdout
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--resume", "nowhere"], "nowhere holds no recorded bag"),
+    (["--resume", "nowhere", "--references", "reach_and_inject"], "give no --references"),
+])
+def test_a_resume_that_cannot_be_done_is_refused_in_one_line(tmp_path, arguments, message):
+    done = run_aimole("experiment", *arguments, "--output", str(tmp_path / "run"), timeout=60)
+    assert done.returncode != 0 and message in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1 and not (tmp_path / "run").exists()
