@@ -1,7 +1,9 @@
 """ROS 2 node ``trial_manager``: runs the experiment as a sequence of trials on the arm.
 
-For every reference (parameter ``references``) it publishes the reference on
-``/aimole/reference`` and runs ``trials_per_reference`` trials. One trial:
+For every reference (parameter ``references``: built-in motion names or paths of CSV motion
+files, :func:`aimole_ros.trial_plan.experiment_references`) it publishes the reference on
+``/aimole/reference`` and runs its trials ``first_trials[i] .. trials_per_reference - 1`` (from 0
+unless a resumed run says otherwise). One trial:
 
 1. wait for the learner's ``/aimole/input_trajectory`` for this reference and trial index;
 2. reset the arm through the ``std_srvs/Trigger`` service ``reset_service`` (``/scara/reset`` in
