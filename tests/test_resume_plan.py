@@ -63,3 +63,16 @@ def test_the_resumed_learner_proposes_what_the_longer_run_sent_next(recorded_run
     other = dataclasses.replace(experiment.config, seed=experiment.config.seed + 1)
     with pytest.raises(ValueError, match="differs from the recorded"):
         resumed_learner(experiment, other, record.reference)
+
+
+def test_a_resumed_run_is_not_resumed_again(recorded_runs, monkeypatch):
+    """A bag whose trials start after the first came from a resumed run: refused, not learned
+    afresh from trial 1."""
+    _, longer = recorded_runs
+    experiment = RecordedExperiment.from_bag(longer / "bag")
+    record = experiment.references["reach_and_inject"]
+    record.trials = record.trials[2:]  # what the bag of a run resumed at trial 3 holds
+    assert learnable_trials(record) == []
+    monkeypatch.setattr(RecordedExperiment, "from_bag", classmethod(lambda cls, bag: experiment))
+    with pytest.raises(ValueError, match="from trial 3 on: that run resumed another one"):
+        resume_plan(longer, 6, PARAMETER_FILE)

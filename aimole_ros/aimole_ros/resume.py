@@ -8,7 +8,8 @@ experiment runs each unfinished motion from trial ``k`` on: the trial manager st
 rebuilds its ``AIMOLE`` from the recorded trials exactly as ``aimole replay --verify`` does
 (:func:`aimole_ros.replay.rebuild_learner`), so its first input is the one it would have sent
 after the last recorded trial. The learner's recorded mode and seed are kept; the resumed run
-is recorded in a run folder of its own.
+is recorded in a run folder of its own, which cannot itself be resumed (its trials do not start
+at the first).
 """
 
 from __future__ import annotations
@@ -92,6 +93,10 @@ def resume_plan(run_dir: str | os.PathLike[str], trials: int,
     for name, record in experiment.references.items():
         if record.reference is None:
             raise ValueError(f"{bag} holds trials of {name!r} but not its reference")
+        if record.trials and record.trials[0].trial_index > 0:
+            raise ValueError(f"{bag} holds {name!r} from trial {record.trials[0].trial_index + 1}"
+                             " on: that run resumed another one, and a resumed run cannot be "
+                             "resumed again")
         done = len(learnable_trials(record))
         if done >= trials:
             plan.finished.append(name)
@@ -110,8 +115,8 @@ def resume_plan(run_dir: str | os.PathLike[str], trials: int,
                  if name in REFERENCE_NAMES}
     times = {ref.sample_time for ref in recorded.values()}
     if len(durations) > 1 or len(times) > 1:
-        raise ValueError("the recorded motions differ in length or sample time: resume them one "
-                         "run at a time")
+        raise ValueError("the recorded motions differ in length or sample time, which one run "
+                         "cannot have")
     plan.duration = durations.pop() if durations else 0.0
     plan.sample_time = times.pop() if times else 0.0
     for reference in check_motions(plan.entries, parameter_file, plan.duration, plan.sample_time):

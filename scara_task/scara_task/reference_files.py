@@ -163,7 +163,7 @@ def read_csv_rows(path: str | os.PathLike[str]) -> tuple[list[str], list[int], n
     """
     path = Path(path)
     try:
-        with open(path, newline="", encoding="utf-8") as stream:
+        with open(path, newline="", encoding="utf-8-sig") as stream:  # a spreadsheet BOM too
             lines = list(csv.reader(stream))
     except (OSError, UnicodeDecodeError) as error:
         raise ReferenceFileError(path, None, f"cannot read the file: {error}") from None
