@@ -17,17 +17,17 @@ from aimole_ros.learned import read_learned_input
 from aimole_ros.recorded_experiment import RecordedExperiment
 from aimole_ros.replay import DEFAULT_TOLERANCE
 
-TRIALS = 4
+TRIALS = 5
 JOINTS = ("joint1", "joint2")
 pytestmark = pytest.mark.timeout(300)
 
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory) -> dict[str, Path]:
-    """A joint-space and a needle-tip motion file, 0.6 s each (60 samples)."""
+    """A joint-space and a needle-tip motion file, 0.8 s each (80 samples)."""
     folder = tmp_path_factory.mktemp("motions")
-    t, q = joint_motion(duration=0.6)
-    t_tip, tip = tip_motion(duration=0.6)
+    t, q = joint_motion(duration=0.8, amplitude=(0.2, -0.15))
+    t_tip, tip = tip_motion(duration=0.8)
     return {"wave": write_csv(folder / "wave.csv", ("t", "joint2", "joint1"), t, q[:, ::-1]),
             "circle": write_csv(folder / "circle.csv", ("t", "x", "y"), t_tip, tip)}
 
@@ -51,8 +51,7 @@ def test_a_joint_space_and_a_tip_space_file_are_learned_end_to_end(files, learne
     assert list(summary) == ["wave", "circle"]
     for name, path in files.items():
         errors = summary[name]["normalized_errors"]
-        # learning, not only probing: a trial the learner proposed beats the first
-        assert len(errors) == TRIALS and min(errors[1:]) < errors[0], (name, errors)
+        assert len(errors) == TRIALS and errors[-1] < errors[0], (name, errors)
         # the run folder keeps the motion the nodes learned
         assert (run_dir / "references" / f"{name}.csv").read_text() == path.read_text()
 
@@ -88,7 +87,9 @@ def test_a_bad_motion_file_is_refused_before_anything_starts(tmp_path, case):
 def test_execute_reproduces_the_learned_tip_error(learned_run, tmp_path):
     run_dir, _ = learned_run
     summary = json.loads((run_dir / "summary.json").read_text())["circle"]
-    # the tip error of the trial whose input was kept (the smallest ||r - y||)
+    # the tip error of the run's last trial and of the trial whose input was kept (the smallest
+    # ||r - y||; on this run the same trial)
+    last_rms = summary["tip_rms_mm"][-1]
     learned_rms = summary["tip_rms_mm"][int(np.argmin(summary["normalized_errors"]))]
     execution = tmp_path / "execution"
     done = run_aimole("execute", str(run_dir), "--motion", "circle", "--repeat", "2",
@@ -104,6 +105,7 @@ def test_execute_reproduces_the_learned_tip_error(learned_run, tmp_path):
         assert f"circle trial {repetition}: eps" in done.stdout and f"tip RMS {rms:.3f} mm" in \
             done.stdout
         assert learned_rms / 2 <= rms <= 2 * learned_rms, (rms, learned_rms)
+        assert last_rms / 2 <= rms <= 2 * last_rms, (rms, last_rms)
 
 
 def test_execute_refuses_a_motion_that_was_not_learned(learned_run, tmp_path):
