@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -10,6 +12,7 @@ import threadpoolctl
 from offline_learning_bag import SAMPLE_TIME, write_learning_bag
 from ros_harness import PARAMETER_FILE, arm_trial, short_reference
 
+from aimole_ros.experiment import experiment_environment
 from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
 from aimole_ros.replay import DEFAULT_TOLERANCE, learnable_trials
 from aimole_ros.resume import resume_plan, resumed_learner
@@ -76,3 +79,14 @@ def test_a_resumed_run_is_not_resumed_again(recorded_runs, monkeypatch):
     monkeypatch.setattr(RecordedExperiment, "from_bag", classmethod(lambda cls, bag: experiment))
     with pytest.raises(ValueError, match="from trial 3 on: that run resumed another one"):
         resume_plan(longer, 6, PARAMETER_FILE)
+
+
+def test_the_learner_node_refuses_to_resume_with_another_configuration(recorded_runs):
+    short, _ = recorded_runs
+    done = subprocess.run(
+        [sys.executable, "-m", "aimole_ros.learner_node", "--ros-args", "--params-file",
+         str(PARAMETER_FILE), "-p", f"resume_bag:={short / 'bag'}", "-p", "seed:=5"],
+        env=experiment_environment(), capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "resume_bag: recorded learner configuration" in done.stderr
+    assert "Traceback" not in done.stderr
