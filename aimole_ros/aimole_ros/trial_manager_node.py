@@ -1,7 +1,9 @@
 """ROS 2 node ``trial_manager``: runs the experiment as a sequence of trials on the arm.
 
-For every reference (parameter ``references``) it publishes the reference on
-``/aimole/reference`` and runs ``trials_per_reference`` trials. One trial:
+For every reference (parameter ``references``: built-in motion names or paths of CSV motion
+files, :func:`aimole_ros.trial_plan.experiment_references`) it publishes the reference on
+``/aimole/reference`` and runs its trials ``first_trials[i] .. trials_per_reference - 1`` (from 0
+unless a resumed run says otherwise). One trial:
 
 1. wait for the learner's ``/aimole/input_trajectory`` for this reference and trial index;
 2. reset the arm through the ``std_srvs/Trigger`` service ``reset_service`` (``/scara/reset`` in
@@ -58,7 +60,7 @@ from aimole_ros.conversions import (InputTrajectoryData, MessageError, Reference
 from aimole_ros.feedback_streaming import TrialTorques, feedback_refusal
 from aimole_ros.node_main import node_arguments, raise_keyboard_interrupt
 from aimole_ros.parameters import declare_parameters
-from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references
+from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references, planning_arm
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
 
 NODE_NAME = "trial_manager"
@@ -97,7 +99,10 @@ class TrialManagerNode(Node):
         self._sample_time = float(values["sample_time"])
         self._references = experiment_references(
             list(values["references"]), self._sample_time, float(values["duration"]),
-            self._joint_names, self._limits)
+            self._joint_names, self._limits, planning_arm(values))
+        self._first_trials = [int(v) for v in values["first_trials"]] or [0] * len(self._references)
+        if len(self._first_trials) != len(self._references) or any(v < 0 for v in self._first_trials):
+            raise ValueError(f"first_trials {self._first_trials} must be one index >= 0 per reference")
         self._robot_timeout = float(values["robot_timeout"])
         self._learner_timeout = float(values["learner_timeout"])
         self._startup_timeout = float(values["startup_timeout"])
@@ -193,9 +198,9 @@ class TrialManagerNode(Node):
             return EXIT_NO_PEERS
         self.get_logger().info(f"starting {self._trials} trials x "
                                f"{[ref.name for ref in self._references]} ({self._timing})")
-        for reference in self._references:
+        for reference, first in zip(self._references, self._first_trials):
             self._reference_pub.publish(reference_to_msg(reference, self.get_clock().now().to_msg()))
-            for trial_index in range(self._trials):
+            for trial_index in range(first, self._trials):
                 try:
                     self._run_trial(reference, trial_index)
                 except TrialAborted as abort:
