@@ -15,7 +15,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
 ENV := source scripts/ros_env.sh &&
 
-PACKAGE_FILES := $(wildcard ros_ws/src/aimole_msgs/msg/*.msg) ros_ws/src/aimole_msgs/CMakeLists.txt \
+PACKAGE_FILES := $(wildcard ros_ws/src/aimole_msgs/msg/*.msg ros_ws/src/aimole_msgs/action/*.action) ros_ws/src/aimole_msgs/CMakeLists.txt \
   $(foreach p,aimole_msgs aimole_core scara_task sim_scara aimole_ros,ros_ws/src/$(p)/package.xml) \
   $(foreach p,aimole_core scara_task sim_scara aimole_ros,$(p)/setup.py $(p)/setup.cfg $(p)/$(p)/__init__.py)
 

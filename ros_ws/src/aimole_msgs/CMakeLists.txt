@@ -4,12 +4,16 @@ project(aimole_msgs)
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(action_msgs REQUIRED)
+find_package(trajectory_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/InputTrajectory.msg"
   "msg/TrialResult.msg"
   "msg/LearningProgress.msg"
-  DEPENDENCIES std_msgs
+  "action/LearnMotion.action"
+  DEPENDENCIES std_msgs builtin_interfaces action_msgs trajectory_msgs
 )
 
 # The pip-wheel builds of ROS 2 export include directories of the machine they were built on,

@@ -3,7 +3,7 @@
 <package format="3">
   <name>aimole_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of the AI-MOLE learning stack: input trajectories, trial results and learning progress.</description>
+  <description>Messages of the AI-MOLE learning stack: input trajectories, trial results, learning progress and the LearnMotion action.</description>
   <maintainer email="maintainers@aimole-project.org">AI-MOLE maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,6 +11,9 @@
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
   <depend>std_msgs</depend>
+  <depend>builtin_interfaces</depend>
+  <depend>action_msgs</depend>
+  <depend>trajectory_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 
