@@ -99,7 +99,7 @@ def test_learner_node_answers_like_aimole_offline(tmp_path):
         config = learner_config_from_msg(configs[-1])
         assert config.seed == 3 and config.input_limits == (tuple(-LIMITS), tuple(LIMITS))
 
-        # The same reference again changes nothing; a new name starts a fresh learner.
+        # The same reference message again changes nothing; a new name starts a fresh learner.
         reference_pub.publish(reference_to_msg(reference))
         probe.spin_for(1.0)
         assert len(inputs) == 2

@@ -3,8 +3,10 @@
 Topics (names and QoS in :mod:`aimole_ros.topics`):
 
 * subscribes ``/aimole/reference`` (``trajectory_msgs/JointTrajectory``, transient-local; the
-  reference name is ``header.frame_id``, see :mod:`aimole_ros.conversions`). A reference with a
-  new name starts a fresh ``AIMOLE`` and answers with the input for trial 0;
+  reference name is ``header.frame_id``, see :mod:`aimole_ros.conversions`). Every reference
+  message (a new name or a new ``header.stamp``: one per ``LearnMotion`` goal) starts a fresh
+  ``AIMOLE`` and is answered with the input for trial 0; the same message delivered again is
+  ignored;
 * subscribes ``/aimole/trial_result`` (``aimole_msgs/TrialResult``): observed, then answered
   with ``/aimole/progress`` and the next ``/aimole/input_trajectory``;
 * publishes ``/aimole/learner_config`` once (JSON of mode, seed and torque limits) so that a
@@ -110,6 +112,7 @@ class LearnerNode(Node):
         self._arm = ArmSpec(link_lengths=tuple(lengths)) if lengths else ArmSpec()
         self._trials_per_reference = int(values["trials_per_reference"])
         self._reference: Reference | None = None
+        self._reference_stamp = (0, 0)
         self._learner: AIMOLE | None = None
         self._pending_input: InputTrajectoryData | None = None
 
@@ -128,7 +131,8 @@ class LearnerNode(Node):
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         try:
-            self._start(reference_from_msg(msg, self._joint_names))
+            stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+            self._start(reference_from_msg(msg, self._joint_names), stamp)
         except ValueError as error:  # MessageError, or a reference AIMOLE cannot use
             self.get_logger().error(f"rejected reference: {error}")
 
@@ -138,16 +142,17 @@ class LearnerNode(Node):
         except ValueError as error:  # observe() leaves the learner unchanged on bad data
             self.get_logger().error(f"rejected trial result: {error}")
 
-    def _start(self, reference: Reference) -> None:
-        """Start learning a new reference (the same one again is ignored)."""
-        if self._reference is not None and reference.name == self._reference.name:
+    def _start(self, reference: Reference, stamp: tuple[int, int]) -> None:
+        """Start learning a reference afresh (the same message again, same stamp, is ignored)."""
+        if (self._reference is not None and reference.name == self._reference.name
+                and stamp == self._reference_stamp):
             if not (reference.sample_time == self._reference.sample_time
                     and np.array_equal(reference.positions, self._reference.positions)):
                 raise MessageError(f"{reference.name!r} differs from the reference being learned "
                                    "under that name (a new motion needs a new name)")
             return  # re-delivered
         self._learner = self._config.learner(reference.positions, reference.sample_time)
-        self._reference = reference
+        self._reference, self._reference_stamp = reference, stamp
         self.get_logger().info(f"new reference {reference.name!r}: {reference.num_samples} "
                                f"samples at {reference.sample_time} s, mode {self._learner.mode}")
         self._publish_input(0, self._learner.next_input())

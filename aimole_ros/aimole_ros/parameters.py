@@ -1,4 +1,9 @@
-"""Node parameters: declared with a ``ParameterDescriptor`` (text, range) and read in one place."""
+"""Node parameters: declared with a ``ParameterDescriptor`` (text, range, read-only) and read in one place.
+
+The nodes read their parameters once, when they start, and a trial depends on every one of them
+(joints, limits, timing, timeouts), so they are declared read-only: ``ros2 param set`` on a
+running node is refused instead of silently changing nothing or changing a trial midway.
+"""
 
 from __future__ import annotations
 
@@ -28,6 +33,8 @@ class Param:
         Allowed range of a numeric parameter (a ``FloatingPointRange`` or ``IntegerRange``).
     kind : rclpy.parameter.Parameter.Type, optional
         Type of a parameter without a default.
+    read_only : bool
+        Declared read-only (set at start only, through ``--ros-args`` or a parameter file).
     """
 
     name: str
@@ -36,10 +43,11 @@ class Param:
     low: float | None = None
     high: float | None = None
     kind: Parameter.Type | None = None
+    read_only: bool = True
 
     def descriptor(self) -> ParameterDescriptor:
         """The descriptor declared with the parameter."""
-        descriptor = ParameterDescriptor(description=self.description)
+        descriptor = ParameterDescriptor(description=self.description, read_only=self.read_only)
         if self.low is not None or self.high is not None:
             low = -math.inf if self.low is None else self.low
             high = math.inf if self.high is None else self.high

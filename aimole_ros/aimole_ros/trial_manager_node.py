@@ -1,9 +1,20 @@
-"""ROS 2 node ``trial_manager``: runs the experiment as a sequence of trials on the arm.
+"""ROS 2 managed (lifecycle) node ``trial_manager``: learns motions as trials on the arm.
 
-For every reference (parameter ``references``) it publishes the reference on
-``/aimole/reference`` and runs ``trials_per_reference`` trials. One trial:
+It commands nothing unless it is **active** (its command publisher is a lifecycle publisher);
+deactivating it, or shutting it down while active, commands zero torque first, and a trial that
+is running then ends as aborted. Two ways to run it:
 
-1. wait for the learner's ``/aimole/input_trajectory`` for this reference and trial index;
+* ``serve:=true`` (``aimole serve``): it starts unconfigured; a lifecycle manager (``aimole
+  serve``, ``ros2 lifecycle set /trial_manager configure`` then ``activate``) brings it up, and it
+  serves the action ``/aimole/learn_motion`` (``aimole_msgs/action/LearnMotion``, see
+  :mod:`aimole_ros.motion_server`) until Ctrl-C;
+* otherwise it configures and activates itself, learns every motion of ``references`` for
+  ``trials_per_reference`` trials and exits.
+
+Learning one motion: publish it on ``/aimole/reference`` (the learner starts afresh on it), then
+for every trial:
+
+1. wait for the learner's ``/aimole/input_trajectory`` for this motion and trial index;
 2. reset the arm through the ``std_srvs/Trigger`` service ``reset_service`` (``/scara/reset`` in
    the simulator; on a real arm the same service is offered by a homing routine that drives the
    arm to its home pose and waits until it is at rest);
@@ -12,21 +23,23 @@ For every reference (parameter ``references``) it publishes the reference on
    the joint state that answers each command (simulator); ``timing: realtime`` sends at the
    sample rate and samples the latest joint state at every tick (hardware);
 4. collect ``/joint_states`` by joint name into the state ``[positions, velocities]``;
-5. publish ``/aimole/trial_result``.
+5. publish ``/aimole/trial_result`` and wait for the learner's ``/aimole/progress`` on it.
 
 Safety (:mod:`aimole_ros.safety`): an input above the torque limits, a joint outside its range,
-a tracking error above the reference's excursion plus ``tracking_error_margin``, a non-finite state, a robot silent for
-``robot_timeout`` or a learner silent for ``learner_timeout`` (or gone from the graph) ends the
-trial: zero torque is commanded, the reason is logged and sent as ``TrialResult.abort_reason``
-(what was applied and measured is kept, later samples are padded as that reason says), and the
-experiment stops with exit code 1 so that an operator looks at the rig before it moves again.
+a tracking error above the reference's excursion plus ``tracking_error_margin``, a non-finite
+state, a robot silent for ``robot_timeout`` or a learner silent for ``learner_timeout`` (or gone
+from the graph) ends the trial: zero torque is commanded, the reason is logged and sent as
+``TrialResult.abort_reason`` (what was applied and measured is kept, later samples are padded as
+that reason says), and the motion stops (the goal is aborted with that reason; without
+``serve`` the node exits with code 1) so that an operator looks at the rig before it moves again.
 
-Before the first trial it waits until the simulator/arm, the learner and (if
-``recorder_node`` is set) the recorder are matched, because DDS discovery is not instant and a
-publisher's first messages would otherwise be lost.
+Before the first trial it waits until the simulator/arm, the learner and (if ``recorder_node``
+is set) the recorder are matched, because DDS discovery is not instant and a publisher's first
+messages would otherwise be lost; a goal that arrives while one of them is missing is refused.
 
-Exit code of :func:`main`: 0 all trials done, 1 a trial was aborted (or the node was
-interrupted), 2 the peers never appeared, 3 a parameter is invalid.
+Exit code of :func:`main`: 0 all trials done (or, serving, stopped by SIGINT/SIGTERM), 1 a
+trial was aborted (or the node was interrupted in a trial), 2 the peers never appeared, 3 a
+parameter is invalid.
 """
 
 from __future__ import annotations
@@ -40,8 +53,9 @@ import numpy as np
 import rclpy
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.signals import SignalHandlerOptions
+from scara_task import ArmSpec
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
@@ -52,10 +66,11 @@ from aimole_ros.conversions import (InputTrajectoryData, MessageError, Reference
                                     effort_command_msg, input_trajectory_from_msg,
                                     joint_state_names, joint_state_sample, reference_to_msg,
                                     trial_result_to_msg)
+from aimole_ros.motion_server import MotionServer, TrialAborted
 from aimole_ros.node_main import node_arguments, raise_keyboard_interrupt
 from aimole_ros.parameters import declare_parameters
-from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
+from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references
 
 NODE_NAME = "trial_manager"
 TIMING_MODES = ("lockstep", "realtime")
@@ -70,12 +85,8 @@ EXIT_BAD_PARAMETERS = 3
 _LEARNER_GONE_GRACE_S = 2.0
 
 
-class TrialAborted(Exception):
-    """A trial ended for safety; the message is the reason."""
-
-
-class TrialManagerNode(Node):
-    """Sequences the trials of an experiment and enforces the safety envelope."""
+class TrialManagerNode(LifecycleNode):
+    """Runs the trials of a motion on the arm and enforces the safety envelope."""
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
@@ -89,32 +100,103 @@ class TrialManagerNode(Node):
         self._timing = values["timing"]
         if self._timing not in TIMING_MODES:
             raise ValueError(f"timing {self._timing!r} must be one of {TIMING_MODES}")
+        self.serving = bool(values["serve"])
         self._trials = int(values["trials_per_reference"])
         self._sample_time = float(values["sample_time"])
-        self._references = experiment_references(
+        self.arm = ArmSpec(joint_lower=tuple(self._limits.joint_lower),
+                           joint_upper=tuple(self._limits.joint_upper))
+        self._references = [] if self.serving else experiment_references(
             list(values["references"]), self._sample_time, float(values["duration"]),
             self._joint_names, self._limits)
         self._robot_timeout = float(values["robot_timeout"])
-        self._learner_timeout = float(values["learner_timeout"])
+        self.learner_timeout = float(values["learner_timeout"])
         self._startup_timeout = float(values["startup_timeout"])
         self._recorder_node = values["recorder_node"]
+        self._reset_service = values["reset_service"]
 
         self._received_states: list[np.ndarray] = []  # joint states since the last reset
-        self._inputs: dict[tuple[str, int], InputTrajectoryData] = {}
-        self._progress: set[tuple[str, int]] = set()
+        self._inputs: dict[int, InputTrajectoryData] = {}  # by trial index, of the motion
+        self.progress: dict[int, LearningProgress] = {}  # by trial index, of the motion
+        self._reference: Reference | None = None  # the motion being learned
+        self._motion_trials = 0
+        self._awaiting_first = True
         self._bounds: np.ndarray | None = None  # tracking-error bounds of the running trial
+        self._active = False
+        self.motions: MotionServer | None = None
+        self.executor_ = SingleThreadedExecutor()
+        self.executor_.add_node(self)
 
-        self._command_pub = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The joints, in the command order."""
+        return self._joint_names
+
+    @property
+    def sample_time(self) -> float:
+        """The sample time [s]."""
+        return self._sample_time
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Create the publishers, subscriptions, the reset client and (serving) the action."""
+        self._command_pub = self.create_lifecycle_publisher(Float64MultiArray, topics.EFFORT_COMMANDS,
+                                                            topics.STREAM_QOS)
         self._reference_pub = self.create_publisher(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
         self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
         self._state_sub = self.create_subscription(JointState, topics.JOINT_STATES,
                                                    self._on_joint_state, topics.STREAM_QOS)
         self._input_sub = self.create_subscription(InputTrajectory, topics.INPUT_TRAJECTORY,
                                                    self._on_input, topics.LATCHED_QOS)
-        self.create_subscription(LearningProgress, topics.PROGRESS, self._on_progress, topics.PROGRESS_QOS)
-        self._reset_client = self.create_client(Trigger, values["reset_service"])
-        self._executor = SingleThreadedExecutor()
-        self._executor.add_node(self)
+        self._progress_sub = self.create_subscription(LearningProgress, topics.PROGRESS,
+                                                      self._on_progress, topics.PROGRESS_QOS)
+        self._reset_client = self.create_client(Trigger, self._reset_service)
+        if self.serving:
+            self.motions = MotionServer(self)
+        self.get_logger().info("configured")
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Enable the command publisher: from now on trials may run."""
+        result = super().on_activate(state)
+        self._active = True
+        self.get_logger().info("active: torques may be commanded")
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Command zero torque, then disable the command publisher (a running trial aborts)."""
+        self.command_zero()
+        self._active = False
+        self.get_logger().info("inactive: zero torque commanded, no further commands")
+        return super().on_deactivate(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Command zero torque if active, then stop commanding."""
+        if self._active:
+            self.command_zero()
+            self._active = False
+        return super().on_shutdown(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Remove what :meth:`on_configure` created."""
+        if self.motions is not None:
+            self.motions.destroy()
+            self.motions = None
+        self.destroy_lifecycle_publisher(self._command_pub)
+        for publisher in (self._reference_pub, self._result_pub):
+            self.destroy_publisher(publisher)
+        for subscription in (self._state_sub, self._input_sub, self._progress_sub):
+            self.destroy_subscription(subscription)
+        self.destroy_client(self._reset_client)
+        return super().on_cleanup(state)
+
+    @property
+    def motions_interrupted(self) -> bool:
+        """True if SIGINT/SIGTERM cut a goal's trial."""
+        return self.motions is not None and self.motions.interrupted
+
+    @property
+    def active(self) -> bool:
+        """True in the lifecycle state ``active`` (torques may be commanded)."""
+        return self._active
 
     def _on_joint_state(self, msg: JointState) -> None:
         try:
@@ -128,35 +210,40 @@ class TrialManagerNode(Node):
     def _on_input(self, msg: InputTrajectory) -> None:
         try:
             data = input_trajectory_from_msg(msg, self._joint_names)
-            check_input(data, self._references, self._trials)
+            check_input(data, self._reference, self._motion_trials)
         except MessageError as error:
             self.get_logger().error(f"rejected input trajectory: {error}")
             return
-        self._inputs[(data.reference_name, data.trial_index)] = data
+        if self._awaiting_first and data.trial_index != 0:
+            return  # a later index before this motion's first input: left from the previous goal
+        self._awaiting_first = False
+        self._inputs[data.trial_index] = data
 
     def _on_progress(self, msg: LearningProgress) -> None:
-        self._progress.add((msg.reference_name, int(msg.trial_index)))
+        if self._reference is not None and msg.reference_name == self._reference.name:
+            self.progress[int(msg.trial_index)] = msg
 
-    def _spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Process callbacks until ``done()`` or ``timeout`` seconds; return ``done()``."""
         deadline = time.monotonic() + timeout
         while not done():
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
                 return False
-            self._executor.spin_once(timeout_sec=min(remaining, 0.05))
+            self.executor_.spin_once(timeout_sec=min(remaining, 0.05))
         return True
 
     def spin_for(self, seconds: float) -> None:
         """Process callbacks for ``seconds``."""
-        self._spin_until(lambda: False, seconds)
+        self.spin_until(lambda: False, seconds)
 
     def command_zero(self) -> None:
-        """Command zero torque on every joint."""
-        self._command_pub.publish(effort_command_msg(np.zeros(len(self._joint_names))))
+        """Command zero torque on every joint (only while active: else nothing is sent)."""
+        if self._active:
+            self._command_pub.publish(effort_command_msg(np.zeros(len(self._joint_names))))
 
-    def _wait_for_peers(self) -> str | None:
-        """Wait until arm, learner and recorder are matched; return what is missing, or None."""
+    def missing_peer(self) -> str | None:
+        """What of arm, learner and recorder is not matched now, or None."""
         checks: dict[str, Callable[[], bool]] = {
             "reset service": self._reset_client.service_is_ready,
             "joint state publisher": lambda: self._state_sub.get_publisher_count() > 0,
@@ -167,11 +254,7 @@ class TrialManagerNode(Node):
         }
         if self._recorder_node:
             checks[f"recorder node {self._recorder_node!r}"] = self._recorder_subscribed
-        deadline = time.monotonic() + self._startup_timeout
-        for what, check in checks.items():
-            if not self._spin_until(check, max(0.0, deadline - time.monotonic())):
-                return what
-        return None
+        return next((what for what, check in checks.items() if not check()), None)
 
     def _recorder_subscribed(self) -> bool:
         """True once the recorder node subscribes to every topic of the experiment."""
@@ -182,78 +265,107 @@ class TrialManagerNode(Node):
         return True
 
     def run(self) -> int:
-        """Run every trial of every reference; return the exit code (``EXIT_*``)."""
-        missing = self._wait_for_peers()
-        if missing is not None:
-            self.get_logger().error(f"no {missing} after {self._startup_timeout} s: not starting")
+        """Without ``serve``: learn every reference for its trials; return the exit code."""
+        self.trigger_configure()
+        self.trigger_activate()
+        if not self.spin_until(lambda: self.missing_peer() is None, self._startup_timeout):
+            self.get_logger().error(f"no {self.missing_peer()} after {self._startup_timeout} s: "
+                                    "not starting")
             return EXIT_NO_PEERS
         self.get_logger().info(f"starting {self._trials} trials x "
                                f"{[ref.name for ref in self._references]} ({self._timing})")
         for reference in self._references:
-            self._reference_pub.publish(reference_to_msg(reference, self.get_clock().now().to_msg()))
-            for trial_index in range(self._trials):
+            for trial_index in self.learn(reference, self._trials):
                 try:
-                    self._run_trial(reference, trial_index)
+                    self.run_trial(trial_index, lambda: None)
                 except TrialAborted as abort:
                     self.get_logger().error(f"{reference.name} trial {trial_index} ABORTED: "
                                             f"{abort}; zero torque commanded, experiment stopped")
                     return EXIT_ABORTED
-            # The learner reports the last trial too; waiting for it lets the recorder get it.
-            if not self._spin_until(
-                lambda: (reference.name, self._trials - 1) in self._progress, self._learner_timeout
-            ):
-                self.get_logger().warning(f"no learner progress for the last trial of {reference.name}")
+                if self.wait_for_progress(trial_index) is None:
+                    self.get_logger().warning(f"no learner progress for {reference.name} trial "
+                                              f"{trial_index}")
         self.get_logger().info("all trials done")
         return EXIT_DONE
 
-    def _wait_for_input(self, reference: Reference, trial_index: int) -> InputTrajectoryData:
+    def learn(self, reference: Reference, trials: int) -> range:
+        """Start learning ``reference`` (published for the learner); return its trial indices."""
+        self._reference, self._motion_trials = reference, trials
+        self._inputs.clear()
+        self._awaiting_first = True
+        self.progress.clear()
+        self._reference_pub.publish(reference_to_msg(reference, self.get_clock().now().to_msg()))
+        return range(trials)
+
+    def wait_for_progress(self, trial_index: int) -> LearningProgress | None:
+        """The learner's report on a trial (None if it is not sent within ``learner_timeout``)."""
+        self.spin_until(lambda: trial_index in self.progress, self.learner_timeout)
+        return self.progress.get(trial_index)
+
+    def _wait_for_input(self, trial_index: int, check_stop: Callable[[], None]) -> InputTrajectoryData:
         """The learner's input for this trial; :class:`TrialAborted` if it is silent or gone."""
-        key = (reference.name, trial_index)
-        deadline = time.monotonic() + self._learner_timeout
+        deadline = time.monotonic() + self.learner_timeout
         absent_since: float | None = None
-        while key not in self._inputs:
+        while trial_index not in self._inputs:
+            check_stop()
             now = time.monotonic()
             if now >= deadline:
-                raise TrialAborted(f"learner silent: no input for this trial within {self._learner_timeout} s")
+                raise TrialAborted(f"learner silent: no input for this trial within {self.learner_timeout} s")
             if self._input_sub.get_publisher_count() == 0:
                 absent_since = absent_since or now
                 if now - absent_since > _LEARNER_GONE_GRACE_S:
                     raise TrialAborted(f"learner gone: no publisher on {topics.INPUT_TRAJECTORY}")
             else:
                 absent_since = None
-            self._executor.spin_once(timeout_sec=0.05)
-        return self._inputs.pop(key)
+            self.executor_.spin_once(timeout_sec=0.05)
+        return self._inputs.pop(trial_index)
 
     def _reset_arm(self) -> np.ndarray:
         """Reset (home) the arm and return its initial state."""
         self._received_states.clear()
         future = self._reset_client.call_async(Trigger.Request())
-        if not self._spin_until(future.done, self._robot_timeout) or future.result() is None:
+        if not self.spin_until(future.done, self._robot_timeout) or future.result() is None:
             raise TrialAborted(f"robot silent: reset service gave no answer within {self._robot_timeout} s")
         if not future.result().success:
             raise TrialAborted(f"reset refused: {future.result().message}")
         # The reset's joint state may overtake or trail the service answer: take the newest one
         # after a short settle (in lockstep nothing else arrives until the first command).
-        if not self._spin_until(lambda: len(self._received_states) > 0, self._robot_timeout):
+        if not self.spin_until(lambda: len(self._received_states) > 0, self._robot_timeout):
             raise TrialAborted(f"robot silent: no joint state within {self._robot_timeout} s of the reset")
         self.spin_for(max(0.02, 2.0 * self._sample_time))
         return self._received_states[-1]
 
-    def _run_trial(self, reference: Reference, trial_index: int) -> None:
-        """Run one trial and publish its result.
+    def run_trial(self, trial_index: int, check_stop: Callable[[], None]) -> InputTrajectoryData:
+        """Run one trial of the motion being learned, publish its result, return its input.
+
+        Parameters
+        ----------
+        trial_index : int
+            Its index within the motion.
+        check_stop : callable
+            Called before every sample; raises :class:`TrialAborted` to end the trial (a
+            cancelled goal). Leaving the active state ends it too.
 
         Raises
         ------
         TrialAborted
-            After a safety abort (zero torque commanded, aborted result published).
+            After an abort (zero torque commanded, aborted result published).
         KeyboardInterrupt
             After SIGINT/SIGTERM, likewise handled first.
         """
+        reference = self._reference
         count = reference.num_samples
         applied: list[np.ndarray] = []
         measured: list[np.ndarray] = []
+
+        def check() -> None:
+            if not self._active:
+                raise TrialAborted("the trial manager left the active state")
+            check_stop()
+
         try:
-            inputs = np.array(self._wait_for_input(reference, trial_index).inputs)
+            received = self._wait_for_input(trial_index, check)
+            inputs = np.array(received.inputs)
             reason = self._limits.check_inputs(inputs)
             if reason is not None:
                 raise TrialAborted(reason)
@@ -261,7 +373,7 @@ class TrialManagerNode(Node):
             measured.append(initial)
             self._raise_if_unsafe(0, initial)
             self._bounds = self._limits.tracking_bounds(reference.positions, initial[: len(self._joint_names)])
-            self._stream(reference, inputs, applied, measured)
+            self._stream(reference, inputs, applied, measured, check)
         except (TrialAborted, KeyboardInterrupt) as abort:
             self.command_zero()
             cause = "interrupted (SIGINT/SIGTERM)" if isinstance(abort, KeyboardInterrupt) else str(abort)
@@ -275,29 +387,32 @@ class TrialManagerNode(Node):
         if self._timing == "realtime":
             self.command_zero()  # the controller holds the last command: stop pushing
         self._publish_result(reference, trial_index, applied, measured, "")
+        return received
 
     def _raise_if_unsafe(self, sample: int, state: np.ndarray, target: np.ndarray | None = None) -> None:
         reason = self._limits.check_state(sample, state, target, self._bounds)
         if reason is not None:
             raise TrialAborted(reason)
 
-    def _stream(self, reference: Reference, inputs: np.ndarray, applied: list, measured: list) -> None:
+    def _stream(self, reference: Reference, inputs: np.ndarray, applied: list, measured: list,
+                check: Callable[[], None]) -> None:
         """Lockstep: wait for the state answering each command; realtime: sample at each tick."""
         start = time.monotonic()
         last_count, last_time = len(self._received_states), start
         for n, torque in enumerate(inputs):
+            check()
             before = len(self._received_states)
             self._command_pub.publish(effort_command_msg(torque))
             applied.append(torque)
             silent = f"robot silent: no joint state for {self._robot_timeout} s at sample {n + 1}"
             if self._timing == "lockstep":
-                if not self._spin_until(lambda: len(self._received_states) > before, self._robot_timeout):
+                if not self.spin_until(lambda: len(self._received_states) > before, self._robot_timeout):
                     raise TrialAborted(silent)
                 state = self._received_states[before]
             else:
                 tick = start + (n + 1) * self._sample_time
                 while (now := time.monotonic()) < tick:  # wake at the tick, not a poll period later
-                    self._executor.spin_once(timeout_sec=tick - now)
+                    self.executor_.spin_once(timeout_sec=tick - now)
                 if len(self._received_states) > last_count:
                     last_count, last_time = len(self._received_states), now
                 elif now - last_time > self._robot_timeout:
@@ -317,7 +432,7 @@ class TrialManagerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the experiment and exit with its code (see the module docstring).
+    """Run the node and exit with its code (see the module docstring).
 
     rclpy's own signal handlers are off: they would shut the context down before zero torque
     and the aborted trial result could be sent. SIGINT and SIGTERM raise ``KeyboardInterrupt``.
@@ -329,16 +444,26 @@ def main(args: list[str] | None = None) -> None:
     node = None
     try:
         node = TrialManagerNode()
-        code = node.run()
+        if node.serving:
+            code = EXIT_DONE
+            while True:
+                node.executor_.spin_once(timeout_sec=0.1)
+                if node.motions is not None:
+                    node.motions.run_pending()
+        else:
+            code = node.run()
     except ValueError as error:
         print(f"trial_manager: invalid parameter: {error}", file=sys.stderr)
         code = EXIT_BAD_PARAMETERS
     except KeyboardInterrupt:
         if node is not None:
-            node.get_logger().warning("interrupted: trial aborted, zero torque commanded")
+            # serving, Ctrl-C is the way to stop; a trial it cut is reported like any abort
+            code = EXIT_DONE if node.serving and not node.motions_interrupted else EXIT_ABORTED
+            node.get_logger().warning("interrupted: zero torque commanded")
     finally:
         if node is not None:
-            node.command_zero()
+            if node.active:
+                node.trigger_shutdown()  # commands zero torque
             node.spin_for(0.2)  # let the zero command and the last result go out
             node.destroy_node()
         rclpy.try_shutdown()

@@ -1,4 +1,4 @@
-"""What the trial manager runs: its parameters, the experiment's references, input checks.
+"""What the trial manager runs: its parameters, the built-in references, input checks.
 
 Pure functions (no ROS graph), so the trial manager's choices can be tested directly.
 """
@@ -16,9 +16,13 @@ from aimole_ros.safety import SafetyLimits
 _ARM = ArmSpec()
 _STRINGS = Parameter.Type.STRING_ARRAY
 PARAMETERS = (
-    Param("references", list(REFERENCE_NAMES), "reference motions (scara_task.reference_motions)",
-          kind=_STRINGS),
-    Param("trials_per_reference", 15, "trials per reference, probes included", 1),
+    Param("serve", False, "serve LearnMotion goals on /aimole/learn_motion as a managed node "
+          "(configure and activate it); false: configure and activate itself, run `references` "
+          "and exit"),
+    Param("references", list(REFERENCE_NAMES), "reference motions (scara_task.reference_motions) "
+          "run when not serving", kind=_STRINGS),
+    Param("trials_per_reference", 15, "trials per reference when not serving, probes included",
+          1),
     Param("duration", 0.0, "trial length [s], 0 for the motions' own length", 0.0),
     Param("sample_time", 0.01, "sample time [s]", 1e-4, 1.0),
     Param("timing", "lockstep", "lockstep (simulator) or realtime (hardware)"),
@@ -67,21 +71,21 @@ def experiment_references(names: list[str], sample_time: float, duration: float,
             for name in names]
 
 
-def check_input(data: InputTrajectoryData, references: list[Reference], trials: int) -> None:
-    """Raise :class:`MessageError` unless ``data`` fits a reference and trial of the experiment.
+def check_input(data: InputTrajectoryData, reference: Reference | None, trials: int) -> None:
+    """Raise :class:`MessageError` unless ``data`` fits the motion being learned and its trials.
 
     Parameters
     ----------
     data : InputTrajectoryData
         A decoded input trajectory.
-    references : list of Reference
-        The experiment's references.
+    reference : Reference or None
+        The motion being learned (None while none is).
     trials : int
-        Trials per reference.
+        Trials of that motion.
     """
-    reference = {ref.name: ref for ref in references}.get(data.reference_name)
-    if reference is None:
-        raise MessageError(f"input is for unknown reference {data.reference_name!r}")
+    if reference is None or data.reference_name != reference.name:
+        raise MessageError(f"input is for reference {data.reference_name!r}, not the motion "
+                           "being learned")
     if data.trial_index >= trials:
         raise MessageError(f"trial index {data.trial_index} beyond the {trials} trials run")
     reference.check_sampling(data, "input")

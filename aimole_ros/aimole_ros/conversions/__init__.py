@@ -27,6 +27,8 @@ Conventions (documented here because several programs rely on them):
 
 from .checks import (MessageError, duration_from_seconds, joint_output_matrix, joint_state_names,
                      reorder_columns, seconds_from_duration)
+from .learn_motion import (MotionGoal, MotionOutcome, feedback_from_progress,
+                           motion_goal_from_msg, refused_result)
 from .learner_config import LearnerConfig, learner_config_from_msg, learner_config_to_msg
 from .reference import Reference, reference_from_msg, reference_to_msg
 from .streaming import effort_command_msg, joint_state_sample
@@ -34,8 +36,9 @@ from .trials import (PHASE_CODES, InputTrajectoryData, TrialData, input_trajecto
                      input_trajectory_to_msg, trial_result_from_msg, trial_result_to_msg)
 
 __all__ = [
-    "PHASE_CODES", "InputTrajectoryData", "LearnerConfig", "MessageError", "Reference",
-    "TrialData", "duration_from_seconds", "effort_command_msg", "input_trajectory_from_msg",
+    "PHASE_CODES", "InputTrajectoryData", "LearnerConfig", "MessageError", "MotionGoal",
+    "MotionOutcome", "Reference", "TrialData", "duration_from_seconds", "effort_command_msg",
+    "feedback_from_progress", "motion_goal_from_msg", "refused_result", "input_trajectory_from_msg",
     "input_trajectory_to_msg", "joint_output_matrix", "joint_state_names", "joint_state_sample",
     "learner_config_from_msg", "learner_config_to_msg", "reference_from_msg", "reference_to_msg",
     "reorder_columns", "seconds_from_duration", "trial_result_from_msg", "trial_result_to_msg",
