@@ -141,6 +141,7 @@ class MotionServer:
                     break
             message = message or f"{goal.trial_budget} trials done"
         except TrialAborted as abort:
+            node.command_zero()  # a cancel between trials too: the arm is left unpowered
             success, message = False, f"stopped after {len(outcome.feedback)} trials: {abort}"
             node.get_logger().error(f"{goal.reference.name}: {message}")
         except KeyboardInterrupt:
