@@ -96,18 +96,18 @@ def test_short_experiment_learns_and_writes_the_run_folder(tmp_path):
 
 
 def test_a_failing_node_fails_the_experiment_and_stops_the_others(tmp_path):
-    # the command line accepts only known motions; a parameter file can still name another,
-    # and then the trial manager fails at start
+    # the command line checks its own arguments; a parameter file can still hold a value a node
+    # refuses, and then that node fails at start
     config = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
     parameters = yaml.safe_load(config.read_text())
-    parameters["trial_manager"]["ros__parameters"]["references"] = ["no_such_motion"]
+    parameters["trial_manager"]["ros__parameters"]["tracking_error_margin"] = -1.0
     parameter_file = tmp_path / "params.yaml"
     parameter_file.write_text(yaml.safe_dump(parameters))
     run_dir = tmp_path / "run"
     completed = _aimole("experiment", "--params-file", str(parameter_file), "--trials", "1",
                         "--output", str(run_dir), timeout=120)
     assert completed.returncode != 0
-    assert "trial_manager failed" in completed.stdout and "unknown references" in completed.stdout
+    assert "trial_manager failed" in completed.stdout and "tracking_error_margin" in completed.stdout
     assert not _processes_mentioning(str(run_dir)), "a node outlived the experiment"
 
 

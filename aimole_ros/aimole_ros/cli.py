@@ -1,4 +1,4 @@
-"""The ``aimole`` command: ``aimole experiment`` and ``aimole replay BAG`` (see ``--help``)."""
+"""The ``aimole`` command: ``aimole experiment``, ``aimole serve`` and ``aimole replay BAG`` (see ``--help``)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from aimole_ros import experiment, replay
+from aimole_ros import experiment, replay, serve
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -15,6 +15,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      "motion learning on a SCARA arm through ROS 2.")
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     experiment.add_parser(subparsers)
+    serve.add_parser(subparsers)
     replay.add_parser(subparsers)
     return parser
 

@@ -1,8 +1,8 @@
 """``aimole experiment``: the whole learning experiment through ROS 2, in one command.
 
-It starts the simulator, the learner, the trial manager and the recorder as separate processes
-(as the launch file ``aimole.launch.py`` does on a robot controller, with the same parameter
-file ``config/aimole.yaml``), shows the learner's progress live, stops every process it started
+It is ``aimole serve`` plus a client: it starts the rig (:mod:`aimole_ros.rig`: recorder,
+simulator, learner, trial manager), sends one ``LearnMotion`` goal per motion to
+``/aimole/learn_motion``, shows the learner's progress live, stops every process it started
 (also on Ctrl-C or a failure) and writes the run folder::
 
     <output>/bag/          rosbag2 bag of every topic (metadata.yaml, one .mcap per trial)
@@ -11,178 +11,68 @@ file ``config/aimole.yaml``), shows the learner's progress live, stops every pro
     <output>/*.png         learning curve, joint tracking, tip path, tip error
     <output>/logs/         one log file per process
 
-The exit code is 0 when every trial ran, and non-zero when a node failed or a trial aborted.
-
-DDS stays on this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID``
-of its own are set unless the user has set them (a real rig sets its own).
+The exit code is 0 when every goal succeeded, 130 after Ctrl-C, and non-zero when a node failed
+or a goal was aborted (a trial aborted for safety: the remaining motions are not started).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib.util
 import math
-import os
-import signal
-import subprocess
-import sys
 import time
-from dataclasses import dataclass, field
-from datetime import datetime
 from pathlib import Path
-from typing import IO, Sequence
 
-import rclpy
+import yaml
 from aimole_core import MODES
+from aimole_msgs.action import LearnMotion
 from aimole_msgs.msg import LearningProgress, TrialResult
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.signals import SignalHandlerOptions
 from rich import box
 from rich.console import Console
 from rich.live import Live
 from rich.table import Table
-from scara_task import REFERENCE_NAMES
+from scara_task import JOINT_NAMES, REFERENCE_NAMES, reference_motions
 
 from aimole_ros import topics
-from aimole_ros.conversions import PHASE_CODES
-from aimole_ros.node_main import raise_keyboard_interrupt
-
-#: The processes of an experiment, in start order: (name, module run with ``python -m``).
-NODES: tuple[tuple[str, str], ...] = (
-    ("recorder", "aimole_ros.recorder_node"),
-    ("scara_sim", "sim_scara.scara_sim_node"),
-    ("learner", "aimole_ros.learner_node"),
-    ("trial_manager", "aimole_ros.trial_manager_node"),
-)
-#: Stop order: the trial manager first (it commands zero torque), the recorder last but one so
-#: that it still sees that command, the simulator last.
-STOP_ORDER = ("trial_manager", "learner", "recorder", "scara_sim")
+from aimole_ros.conversions import PHASE_CODES, Reference, reference_to_msg
+from aimole_ros.rig import (_STARTUP_TIMEOUT_S, ExperimentSettings, NodeFailed,  # noqa: F401
+                            NodeProcesses, Rig, experiment_environment, write_report_into)
+from aimole_ros.serve import EXIT_INTERRUPTED
 
 _PHASE_NAMES = {code: name for name, code in PHASE_CODES.items()}
-# How long a process may take to exit after SIGINT before it gets SIGTERM, then SIGKILL [s].
-_STOP_GRACE_S = 10.0
-# How long to wait for the learner to be discovered before starting the trial manager [s].
-_STARTUP_TIMEOUT_S = 30.0
 
 
-def default_parameter_file() -> Path:
-    """The package's ``config/aimole.yaml`` (installed share directory, else the source tree)."""
-    try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+def experiment_motions(settings: ExperimentSettings) -> list[Reference]:
+    """The motions to learn: ``settings.references``, else the parameter file's ``references``.
 
-        installed = Path(get_package_share_directory("aimole_ros")) / "config" / "aimole.yaml"
-        if installed.is_file():
-            return installed
-    except (ImportError, PackageNotFoundError, KeyError, ValueError):
-        pass
-    return Path(__file__).resolve().parents[1] / "config" / "aimole.yaml"
+    Joint names and sample time are the trial manager's in the parameter file.
 
+    Parameters
+    ----------
+    settings : ExperimentSettings
 
-def experiment_environment(base: dict[str, str] | None = None) -> dict[str, str]:
-    """Environment for the node processes: loopback DDS, an own domain, the packages on the path.
+    Returns
+    -------
+    list of Reference
 
-    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` and ``ROS_DOMAIN_ID`` are only set when absent, so a
-    user's (or a test session's) choice wins.
+    Raises
+    ------
+    ValueError
+        For an unknown motion name or an unreadable parameter file.
     """
-    env = dict(os.environ if base is None else base)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    # Domains above 101 collide with Linux ephemeral ports; 60-99 keeps clear of 0 and of 42.
-    env.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 40))
-    roots = []
-    for package in ("aimole_ros", "scara_task", "sim_scara", "aimole_core"):
-        spec = importlib.util.find_spec(package)  # located, not imported: no simulator needed
-        if spec is not None and spec.origin:
-            roots.append(str(Path(spec.origin).resolve().parents[1]))
-    existing = env.get("PYTHONPATH", "")
-    env["PYTHONPATH"] = os.pathsep.join(roots + ([existing] if existing else []))
-    env.setdefault("MPLBACKEND", "Agg")
-    env["PYTHONUNBUFFERED"] = "1"  # logs reach the files as they happen
-    return env
-
-
-@dataclass
-class ExperimentSettings:
-    """What ``aimole experiment`` runs (see ``--help`` for each field)."""
-
-    references: list[str]
-    trials: int = 15
-    duration: float = 0.0
-    timing: str = "lockstep"
-    seed: int = 0
-    mode: str = ""
-    output: Path = field(default_factory=lambda: Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"))
-    parameter_file: Path = field(default_factory=default_parameter_file)
-
-    def node_arguments(self, name: str, bag_dir: Path) -> list[str]:
-        """``--ros-args`` of one node: the parameter file, then this run's overrides."""
-        overrides: dict[str, str] = {}
-        if name == "learner":
-            overrides = {"seed": str(self.seed), "mode": self.mode or "''",
-                         "trials_per_reference": str(self.trials)}
-        elif name == "trial_manager":
-            overrides = {"trials_per_reference": str(self.trials), "duration": repr(float(self.duration)),
-                         "timing": self.timing, "recorder_node": "recorder"}
-            if self.references:
-                overrides["references"] = "[" + ",".join(self.references) + "]"
-        elif name == "recorder":
-            overrides = {"bag_dir": str(bag_dir)}
-        elif name == "scara_sim":
-            overrides = {"mode": self.timing}
-        arguments = ["--ros-args", "--params-file", str(self.parameter_file)]
-        for key, value in overrides.items():
-            arguments += ["-p", f"{key}:={value}"]
-        return arguments
-
-
-class NodeProcesses:
-    """The node processes of one experiment; stops them all, in order, whatever happens."""
-
-    def __init__(self, log_dir: Path, env: dict[str, str]) -> None:
-        self.log_dir = log_dir
-        self._env = env
-        self.processes: dict[str, subprocess.Popen] = {}
-        self._logs: dict[str, IO[bytes]] = {}
-
-    def start(self, name: str, module: str, arguments: Sequence[str]) -> None:
-        """Start ``python -m module arguments`` in its own session, logging to ``<name>.log``."""
-        log = open(self.log_dir / f"{name}.log", "wb")
-        self._logs[name] = log
-        # A session of its own: Ctrl-C reaches us only, and we stop the nodes in order.
-        self.processes[name] = subprocess.Popen([sys.executable, "-m", module, *arguments],
-                                                env=self._env, stdout=log,
-                                                stderr=subprocess.STDOUT, start_new_session=True)
-
-    def failed(self, finished_ok: Sequence[str] = ()) -> tuple[str, int] | None:
-        """(name, exit code) of a process that has exited, unless it is in ``finished_ok``
-        with exit code 0; None while everything runs."""
-        for name, process in self.processes.items():
-            code = process.poll()
-            if code is not None and not (name in finished_ok and code == 0):
-                return name, code
-        return None
-
-    def stop(self, order: Sequence[str]) -> None:
-        """SIGINT each process in ``order``, escalating to SIGTERM and SIGKILL if it lingers."""
-        for name in order:
-            process = self.processes.get(name)
-            if process is None or process.poll() is not None:
-                continue
-            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-                process.send_signal(sig)
-                try:
-                    process.wait(timeout=_STOP_GRACE_S)
-                    break
-                except subprocess.TimeoutExpired:
-                    continue
-        for log in self._logs.values():
-            log.close()
-
-    def log_tail(self, name: str, lines: int = 15) -> str:
-        """The last lines of a process's log."""
-        path = self.log_dir / f"{name}.log"
-        text = path.read_text(errors="replace") if path.exists() else ""
-        return "\n".join(text.splitlines()[-lines:])
+    try:
+        manager = (yaml.safe_load(settings.parameter_file.read_text()) or {}).get(
+            "trial_manager", {}).get("ros__parameters", {})
+    except (OSError, yaml.YAMLError, AttributeError) as error:
+        raise ValueError(f"cannot read the parameter file {settings.parameter_file}: {error}") from None
+    names = list(settings.references or manager.get("references", REFERENCE_NAMES))
+    sample_time = float(manager.get("sample_time", 0.01))
+    motions = reference_motions(sample_time, settings.duration if settings.duration > 0.0 else None)
+    unknown = [name for name in names if name not in motions]
+    if unknown:
+        raise ValueError(f"unknown references {unknown}; known: {sorted(motions)}")
+    joints = tuple(manager.get("joint_names", JOINT_NAMES))
+    return [Reference(name, joints, sample_time, motions[name]) for name in names]
 
 
 class ProgressTable:
@@ -228,7 +118,7 @@ def _cells(row: LearningProgress) -> tuple[str, ...]:
 
 
 def run_experiment(settings: ExperimentSettings, console: Console | None = None) -> int:
-    """Run the experiment; return the process exit code (0 when every trial ran).
+    """Run the experiment; return the process exit code (0 when every goal succeeded).
 
     Parameters
     ----------
@@ -237,82 +127,78 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
         Where the live table goes (default: standard output).
     """
     console = console or Console()
-    run_dir = settings.output
-    bag_dir = run_dir / "bag"
-    log_dir = run_dir / "logs"
-    if bag_dir.exists():
-        raise ValueError(f"{bag_dir} exists already: choose a new --output folder")
-    log_dir.mkdir(parents=True, exist_ok=True)
-    env = experiment_environment()
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
-    os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]  # our own progress node joins the same domain
+    motions = experiment_motions(settings)
     started = time.monotonic()
-    nodes = NodeProcesses(log_dir, env)
+    rig = Rig(settings)
     progress = ProgressTable()
-    context = rclpy.Context()
-    # Our own handlers: Ctrl-C and SIGTERM must reach the cleanup below, which stops the nodes
-    # (they run in their own sessions, so nobody else would).
-    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
-    previous_sigterm = signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
-    watcher = rclpy.create_node("aimole_experiment", context=context)
-    progress_sub = watcher.create_subscription(LearningProgress, topics.PROGRESS,
-                                               progress.rows.append, topics.PROGRESS_QOS)
-    watcher.create_subscription(TrialResult, topics.TRIAL_RESULT, progress.on_result, topics.RESULT_QOS)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(watcher)
+    progress_sub = rig.node.create_subscription(LearningProgress, topics.PROGRESS,
+                                                progress.rows.append, topics.PROGRESS_QOS)
+    rig.node.create_subscription(TrialResult, topics.TRIAL_RESULT, progress.on_result, topics.RESULT_QOS)
     failure: tuple[str, int] | None = None
+    refused: list[str] = []
     try:
-        for name, module in NODES:
-            if name == "trial_manager":
-                # Volatile progress messages sent before our subscription matched would be lost:
-                # let discovery pair us with the learner before the first trial can start.
-                deadline = time.monotonic() + _STARTUP_TIMEOUT_S
-                while progress_sub.get_publisher_count() == 0 and time.monotonic() < deadline:
-                    executor.spin_once(timeout_sec=0.1)
-            nodes.start(name, module, settings.node_arguments(name, bag_dir))
+        # Volatile progress messages sent before our subscription matched would be lost: let
+        # discovery pair us with the learner before the first trial can start.
+        rig.start(before_manager=lambda: rig.spin_until(
+            lambda: progress_sub.get_publisher_count() > 0, _STARTUP_TIMEOUT_S))
         # A terminal gets a live table; a log file or pipe one line per trial as it happens.
         live = Live(progress.render(), console=console, refresh_per_second=4) if console.is_terminal else None
         with live or contextlib.nullcontext():
             shown = 0
-            while True:
-                executor.spin_once(timeout_sec=0.1)
+
+            def show() -> bool:
+                nonlocal shown
                 shown = progress.show_new(shown, live, console)
-                failure = nodes.failed(finished_ok=("trial_manager",))
-                if failure is not None or nodes.processes["trial_manager"].poll() == 0:
+                return False
+
+            for motion in motions:
+                before = len(progress.rows)
+                result = _learn(rig, motion, settings, show)
+                # the learner's report on the last trial may trail the result a little
+                rig.spin_until(lambda: show() or len(progress.rows) - before >= len(
+                    result.normalized_errors), 5.0)
+                show()
+                if not result.success:
+                    refused.append(f"{motion.name}: {result.message}")
+                    failure = (f"the goal for {motion.name} failed", 1)
                     break
-            executor.spin_once(timeout_sec=0.5)  # the last progress message
-            progress.show_new(shown, live, console)
     except KeyboardInterrupt:
         console.print("[yellow]interrupted: stopping the nodes")
-        failure = ("the experiment (interrupted)", 130)
+        failure = ("the experiment was interrupted", EXIT_INTERRUPTED)
+    except NodeFailed as error:
+        failure = (str(error), 1)
     finally:
-        nodes.stop(STOP_ORDER)
-        executor.shutdown()
-        watcher.destroy_node()
-        rclpy.try_shutdown(context=context)
-        signal.signal(signal.SIGTERM, previous_sigterm)
-    wall_time = time.monotonic() - started
+        rig.stop()
     console.print()
     if not console.is_terminal:
         console.print(progress.render())  # the whole table once, for logs
     for msg in progress.aborts:
         console.print(f"[red]{msg.reference_name} trial {msg.trial_index + 1} aborted:[/red] {msg.abort_reason}",
                       soft_wrap=True)
+    for line in refused:
+        console.print(f"[red]{line}", soft_wrap=True, highlight=False)
     if failure is not None:
-        name, code = failure
-        console.print(f"[red]{name} failed (exit code {code}) after {wall_time:.1f} s")
-        if name in nodes.processes:
-            console.print(nodes.log_tail(name), markup=False, highlight=False, soft_wrap=True)
-    if bag_dir.exists():
-        from aimole_ros.report import write_run_report  # matplotlib: loaded only when needed
+        console.print(f"[red]{failure[0]} after {time.monotonic() - started:.1f} s", highlight=False)
+        for name, process in rig.nodes.processes.items():
+            if process.returncode not in (0, None) and failure[1] != EXIT_INTERRUPTED:
+                console.print(f"{name} (exit code {process.returncode}):", highlight=False)
+                console.print(rig.nodes.log_tail(name), markup=False, highlight=False, soft_wrap=True)
+    if not write_report_into(rig.bag_dir, settings.output, console):
+        failure = failure or ("the report failed", 1)
+    console.print(f"run folder: {settings.output.resolve()}  (wall time {time.monotonic() - started:.1f} s)")
+    return 0 if failure is None else failure[1]
 
-        try:
-            write_run_report(bag_dir, run_dir)
-        except (ValueError, OSError) as error:
-            console.print(f"[red]could not write the report: {error}")
-            failure = failure or ("report", 1)
-    console.print(f"run folder: {run_dir.resolve()}  (wall time {time.monotonic() - started:.1f} s)")
-    return 0 if failure is None else (failure[1] if failure[1] > 0 else 1)  # killed: -signal
+
+def _learn(rig: Rig, motion: Reference, settings: ExperimentSettings, show) -> LearnMotion.Result:
+    """Send the goal for one motion and wait for its result, showing progress meanwhile."""
+    goal = LearnMotion.Goal(motion_name=motion.name, reference=reference_to_msg(motion),
+                            trial_budget=settings.trials, target_tip_rms=settings.target_tip_rms)
+    sent = rig.action.send_goal_async(goal)
+    if not rig.spin_until(sent.done, _STARTUP_TIMEOUT_S) or not sent.result().accepted:
+        raise NodeFailed(f"the trial manager did not accept the goal for {motion.name}")
+    answer = sent.result().get_result_async()
+    rig.spin_until(lambda: show() or answer.done(), float("inf"))
+    return answer.result().result
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -333,6 +219,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help="lockstep (simulator steps on each command: deterministic, fast) or "
                              "realtime (sample-rate streaming, as on hardware)")
     parser.add_argument("--seed", type=int, default=0, help="learner seed")
+    parser.add_argument("--target-tip-rms", type=float, default=0.0, metavar="M",
+                        help="stop learning a motion once a trial's tip RMS error is at most M "
+                             "metres (0: run every trial)")
     parser.add_argument("--output", type=Path, default=None,
                         help="run folder (default: runs/<timestamp>)")
     parser.add_argument("--params-file", type=Path, default=None,
@@ -349,10 +238,14 @@ def _run_from_arguments(arguments: argparse.Namespace) -> int:
     if not (math.isfinite(arguments.duration) and arguments.duration >= 0.0):
         raise SystemExit(f"aimole experiment: --duration must be a finite number of seconds >= 0 "
                          f"(0: each motion's own length), got {arguments.duration}")
+    if not (math.isfinite(arguments.target_tip_rms) and arguments.target_tip_rms >= 0.0):
+        raise SystemExit(f"aimole experiment: --target-tip-rms must be a finite number of metres "
+                         f">= 0, got {arguments.target_tip_rms}")
     if arguments.params_file is not None and not arguments.params_file.is_file():
         raise SystemExit(f"aimole experiment: no parameter file {arguments.params_file}")
     settings = ExperimentSettings(list(arguments.references), arguments.trials, arguments.duration,
                                   arguments.timing, arguments.seed, arguments.mode or "")
+    settings.target_tip_rms = arguments.target_tip_rms
     settings.output = arguments.output or settings.output
     settings.parameter_file = (arguments.params_file or settings.parameter_file).resolve()
     try:

@@ -12,11 +12,12 @@ before. Leaving the active lifecycle state does the same to the running goal.
 A goal that the rig cannot run is **accepted and aborted at once** with ``success`` false and
 ``message`` ``"refused: <reason>"``, and the reason is logged: rclpy's goal response carries no
 text, so this is how every client (``ros2 action send_goal`` included) sees why. Refused are:
-a node that is not active, another goal still running, a missing peer (no joint state
-publisher, no reset service, no learner, no recorder when one is required) and a bad goal
-(empty name, budget 0, a negative target, a reference whose joints, sampling or joint range do
-not fit the rig; :func:`aimole_ros.conversions.motion_goal_from_msg`). Nothing moves for a
-refused goal.
+a node that is not active, another goal still running and a bad goal (empty name, budget 0, a
+negative target, a reference whose joints, sampling or joint range do not fit the rig;
+:func:`aimole_ros.conversions.motion_goal_from_msg`); a goal for an arm that is not ready (no
+joint state publisher, no reset service, no learner, no recorder when one is required) is
+refused once the trial manager's ``startup_timeout`` has passed without them (just after start,
+discovery may still be pairing the nodes). Nothing moves for a refused goal.
 
 The goal's trials run in the node's main loop (:meth:`MotionServer.run_pending`), not inside an
 executor callback, so the streaming loop spins the executor as it always has.
@@ -83,9 +84,6 @@ class MotionServer:
             return "the trial manager is not active (configure and activate it)", None
         if self._run is not None:
             return f"another goal is running ({self._run.goal.reference.name!r})", None
-        missing = node.missing_peer()
-        if missing is not None:
-            return f"the arm is not ready: no {missing}", None
         try:
             return None, motion_goal_from_msg(request, node.joint_names, node.sample_time, node.arm)
         except ValueError as error:
@@ -123,6 +121,10 @@ class MotionServer:
                 raise TrialAborted("goal cancelled")
 
         try:
+            # just after start, discovery may still be pairing the nodes: wait for it, bounded
+            if not node.spin_until(lambda: node.missing_peer() is None, node.startup_timeout):
+                raise TrialAborted(f"refused: the arm is not ready: no {node.missing_peer()} "
+                                   f"after {node.startup_timeout} s")
             trials = node.learn(goal.reference, goal.trial_budget)
             for trial_index in trials:
                 check_stop()
@@ -142,7 +144,9 @@ class MotionServer:
             message = message or f"{goal.trial_budget} trials done"
         except TrialAborted as abort:
             node.command_zero()  # a cancel between trials too: the arm is left unpowered
-            success, message = False, f"stopped after {len(outcome.feedback)} trials: {abort}"
+            success = False
+            message = str(abort) if str(abort).startswith("refused") else (
+                f"stopped after {len(outcome.feedback)} trials: {abort}")
             node.get_logger().error(f"{goal.reference.name}: {message}")
         except KeyboardInterrupt:
             self.interrupted = True

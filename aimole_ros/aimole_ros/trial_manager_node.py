@@ -110,7 +110,7 @@ class TrialManagerNode(LifecycleNode):
             self._joint_names, self._limits)
         self._robot_timeout = float(values["robot_timeout"])
         self.learner_timeout = float(values["learner_timeout"])
-        self._startup_timeout = float(values["startup_timeout"])
+        self.startup_timeout = float(values["startup_timeout"])
         self._recorder_node = values["recorder_node"]
         self._reset_service = values["reset_service"]
 
@@ -268,8 +268,8 @@ class TrialManagerNode(LifecycleNode):
         """Without ``serve``: learn every reference for its trials; return the exit code."""
         self.trigger_configure()
         self.trigger_activate()
-        if not self.spin_until(lambda: self.missing_peer() is None, self._startup_timeout):
-            self.get_logger().error(f"no {self.missing_peer()} after {self._startup_timeout} s: "
+        if not self.spin_until(lambda: self.missing_peer() is None, self.startup_timeout):
+            self.get_logger().error(f"no {self.missing_peer()} after {self.startup_timeout} s: "
                                     "not starting")
             return EXIT_NO_PEERS
         self.get_logger().info(f"starting {self._trials} trials x "

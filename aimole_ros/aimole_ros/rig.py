@@ -1,0 +1,269 @@
+"""A run of the rig: its node processes, their settings and environment, and their teardown.
+
+``aimole serve`` and ``aimole experiment`` both run one: the recorder, the simulator (unless a
+real arm is driven), the learner and the trial manager as separate processes (as the launch
+file ``aimole.launch.py`` does on a robot controller, with the same parameter file
+``config/aimole.yaml``), each logging to ``<run folder>/logs/<name>.log``, and a client node in
+a context of our own that brings the trial manager through its lifecycle and talks to its
+action ``/aimole/learn_motion``.
+
+DDS stays on this machine: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID``
+of its own are set unless the user has set them (a real rig sets its own).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import IO, Callable, Sequence
+
+import rclpy
+from aimole_msgs.action import LearnMotion
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+from rclpy.action import ActionClient
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+from rich.console import Console
+
+from aimole_ros.motion_server import ACTION_NAME
+from aimole_ros.node_main import raise_keyboard_interrupt
+
+#: The processes of a rig, in start order: (name, module run with ``python -m``).
+NODES: tuple[tuple[str, str], ...] = (
+    ("recorder", "aimole_ros.recorder_node"),
+    ("scara_sim", "sim_scara.scara_sim_node"),
+    ("learner", "aimole_ros.learner_node"),
+    ("trial_manager", "aimole_ros.trial_manager_node"),
+)
+#: Stop order: the trial manager first (it commands zero torque), the recorder last but one so
+#: that it still sees that command, the simulator last.
+STOP_ORDER = ("trial_manager", "learner", "recorder", "scara_sim")
+# How long the nodes may take to appear (discovery, imports on a loaded machine) [s].
+_STARTUP_TIMEOUT_S = 60.0
+
+
+# How long a process may take to exit after SIGINT before it gets SIGTERM, then SIGKILL [s].
+_STOP_GRACE_S = 10.0
+
+def default_parameter_file() -> Path:
+    """The package's ``config/aimole.yaml`` (installed share directory, else the source tree)."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        installed = Path(get_package_share_directory("aimole_ros")) / "config" / "aimole.yaml"
+        if installed.is_file():
+            return installed
+    except (ImportError, PackageNotFoundError, KeyError, ValueError):
+        pass
+    return Path(__file__).resolve().parents[1] / "config" / "aimole.yaml"
+
+
+def experiment_environment(base: dict[str, str] | None = None) -> dict[str, str]:
+    """Environment for the node processes: loopback DDS, an own domain, the packages on the path.
+
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` and ``ROS_DOMAIN_ID`` are only set when absent, so a
+    user's (or a test session's) choice wins.
+    """
+    env = dict(os.environ if base is None else base)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    # Domains above 101 collide with Linux ephemeral ports; 60-99 keeps clear of 0 and of 42.
+    env.setdefault("ROS_DOMAIN_ID", str(60 + os.getpid() % 40))
+    roots = []
+    for package in ("aimole_ros", "scara_task", "sim_scara", "aimole_core"):
+        spec = importlib.util.find_spec(package)  # located, not imported: no simulator needed
+        if spec is not None and spec.origin:
+            roots.append(str(Path(spec.origin).resolve().parents[1]))
+    existing = env.get("PYTHONPATH", "")
+    env["PYTHONPATH"] = os.pathsep.join(roots + ([existing] if existing else []))
+    env.setdefault("MPLBACKEND", "Agg")
+    env["PYTHONUNBUFFERED"] = "1"  # logs reach the files as they happen
+    return env
+
+
+@dataclass
+class ExperimentSettings:
+    """What ``aimole experiment`` and ``aimole serve`` run (see their ``--help`` for each field).
+
+    ``trials`` is the learner's trial limit per motion (0: none, the goals' budgets decide).
+    """
+
+    references: list[str]
+    trials: int = 15
+    duration: float = 0.0
+    timing: str = "lockstep"
+    seed: int = 0
+    mode: str = ""
+    target_tip_rms: float = 0.0
+    output: Path = field(default_factory=lambda: Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S"))
+    parameter_file: Path = field(default_factory=default_parameter_file)
+
+    def node_arguments(self, name: str, bag_dir: Path) -> list[str]:
+        """``--ros-args`` of one node: the parameter file, then this run's overrides."""
+        overrides: dict[str, str] = {}
+        if name == "learner":
+            overrides = {"seed": str(self.seed), "mode": self.mode or "''",
+                         "trials_per_reference": str(self.trials)}
+        elif name == "trial_manager":
+            overrides = {"serve": "true", "timing": self.timing, "recorder_node": "recorder"}
+        elif name == "recorder":
+            overrides = {"bag_dir": str(bag_dir)}
+        elif name == "scara_sim":
+            overrides = {"mode": self.timing}
+        arguments = ["--ros-args", "--params-file", str(self.parameter_file)]
+        for key, value in overrides.items():
+            arguments += ["-p", f"{key}:={value}"]
+        return arguments
+
+
+class NodeProcesses:
+    """The node processes of one experiment; stops them all, in order, whatever happens."""
+
+    def __init__(self, log_dir: Path, env: dict[str, str]) -> None:
+        self.log_dir = log_dir
+        self._env = env
+        self.processes: dict[str, subprocess.Popen] = {}
+        self._logs: dict[str, IO[bytes]] = {}
+
+    def start(self, name: str, module: str, arguments: Sequence[str]) -> None:
+        """Start ``python -m module arguments`` in its own session, logging to ``<name>.log``."""
+        log = open(self.log_dir / f"{name}.log", "wb")
+        self._logs[name] = log
+        # A session of its own: Ctrl-C reaches us only, and we stop the nodes in order.
+        self.processes[name] = subprocess.Popen([sys.executable, "-m", module, *arguments],
+                                                env=self._env, stdout=log,
+                                                stderr=subprocess.STDOUT, start_new_session=True)
+
+    def failed(self, finished_ok: Sequence[str] = ()) -> tuple[str, int] | None:
+        """(name, exit code) of a process that has exited, unless it is in ``finished_ok``
+        with exit code 0; None while everything runs."""
+        for name, process in self.processes.items():
+            code = process.poll()
+            if code is not None and not (name in finished_ok and code == 0):
+                return name, code
+        return None
+
+    def stop(self, order: Sequence[str]) -> None:
+        """SIGINT each process in ``order``, escalating to SIGTERM and SIGKILL if it lingers."""
+        for name in order:
+            process = self.processes.get(name)
+            if process is None or process.poll() is not None:
+                continue
+            for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+                process.send_signal(sig)
+                try:
+                    process.wait(timeout=_STOP_GRACE_S)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
+        for log in self._logs.values():
+            log.close()
+
+    def log_tail(self, name: str, lines: int = 15) -> str:
+        """The last lines of a process's log."""
+        path = self.log_dir / f"{name}.log"
+        text = path.read_text(errors="replace") if path.exists() else ""
+        return "\n".join(text.splitlines()[-lines:])
+
+
+class NodeFailed(RuntimeError):
+    """A node process exited while the rig was serving; the message names it and its code."""
+
+
+class Rig:
+    """The node processes of a run, a client node in our own context, and their teardown.
+
+    Parameters
+    ----------
+    settings : ExperimentSettings
+        Run folder, parameter file and node overrides.
+    simulate : bool
+        Start the simulator.
+    """
+
+    def __init__(self, settings: ExperimentSettings, simulate: bool = True) -> None:
+        self.settings = settings
+        self.bag_dir = settings.output / "bag"
+        if self.bag_dir.exists():
+            raise ValueError(f"{self.bag_dir} exists already: choose a new --output folder")
+        log_dir = settings.output / "logs"
+        log_dir.mkdir(parents=True, exist_ok=True)
+        env = experiment_environment()
+        # our own client node joins the nodes' domain, on loopback
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]
+        self.nodes = NodeProcesses(log_dir, env)
+        self._names = [name for name, _ in NODES if simulate or name != "scara_sim"]
+        self.context = rclpy.Context()
+        # Our own handlers: Ctrl-C and SIGTERM must reach the cleanup, which stops the nodes
+        # (they run in their own sessions, so nobody else would).
+        rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self._previous_sigterm = signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
+        self.node = rclpy.create_node("aimole_client", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.action = ActionClient(self.node, LearnMotion, ACTION_NAME)
+
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+        """Process callbacks until ``done()`` or ``timeout``; :class:`NodeFailed` if a node died."""
+        deadline = time.monotonic() + timeout
+        while not done():
+            failed = self.nodes.failed()
+            if failed is not None:
+                raise NodeFailed(f"{failed[0]} failed (exit code {failed[1]})")
+            if time.monotonic() >= deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.1)
+        return True
+
+    def start(self, before_manager: Callable[[], None] = lambda: None) -> None:
+        """Start the nodes; configure and activate the trial manager; wait for the action.
+
+        Parameters
+        ----------
+        before_manager : callable
+            Run before the trial manager starts (e.g. wait for a subscription to match).
+        """
+        for name, module in NODES:
+            if name in self._names:
+                if name == "trial_manager":
+                    before_manager()
+                self.nodes.start(name, module, self.settings.node_arguments(name, self.bag_dir))
+        change_state = self.node.create_client(ChangeState, "/trial_manager/change_state")
+        for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+            if not self.spin_until(change_state.service_is_ready, _STARTUP_TIMEOUT_S):
+                raise NodeFailed(f"no trial manager lifecycle service within {_STARTUP_TIMEOUT_S} s")
+            future = change_state.call_async(ChangeState.Request(transition=Transition(id=transition)))
+            if not self.spin_until(future.done, _STARTUP_TIMEOUT_S) or not future.result().success:
+                raise NodeFailed(f"the trial manager refused lifecycle transition {transition}")
+        if not self.spin_until(self.action.server_is_ready, _STARTUP_TIMEOUT_S):
+            raise NodeFailed(f"no action server {ACTION_NAME} within {_STARTUP_TIMEOUT_S} s")
+
+    def stop(self) -> None:
+        """Stop every process in :data:`STOP_ORDER` and leave our context."""
+        self.nodes.stop(STOP_ORDER)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        signal.signal(signal.SIGTERM, self._previous_sigterm)
+
+
+def write_report_into(bag_dir: Path, run_dir: Path, console: Console) -> bool:
+    """Write the run's report and plots from its bag, if there is one; False if that failed."""
+    if not bag_dir.exists():
+        return True
+    from aimole_ros.report import write_run_report  # matplotlib: loaded only when needed
+
+    try:
+        write_run_report(bag_dir, run_dir)
+    except (ValueError, OSError) as error:
+        console.print(f"[red]could not write the report: {error}")
+        return False
+    return True
