@@ -129,10 +129,7 @@ class MotionServer:
             for trial_index in trials:
                 check_stop()
                 applied = node.run_trial(trial_index, check_stop)
-                progress = node.wait_for_progress(trial_index)
-                if progress is None:
-                    raise TrialAborted(f"learner silent: no progress on trial {trial_index} "
-                                       f"within {node.learner_timeout} s")
+                progress = node.wait_for_progress(trial_index, check_stop)
                 last = trial_index == goal.trial_budget - 1
                 feedback = feedback_from_progress(progress, last)
                 outcome.add_trial(feedback, applied)

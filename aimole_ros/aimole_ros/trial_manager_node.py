@@ -282,9 +282,10 @@ class TrialManagerNode(LifecycleNode):
                     self.get_logger().error(f"{reference.name} trial {trial_index} ABORTED: "
                                             f"{abort}; zero torque commanded, experiment stopped")
                     return EXIT_ABORTED
-                if self.wait_for_progress(trial_index) is None:
-                    self.get_logger().warning(f"no learner progress for {reference.name} trial "
-                                              f"{trial_index}")
+            try:  # the learner reports the last trial too; waiting for it lets the recorder get it
+                self.wait_for_progress(self._trials - 1)
+            except TrialAborted as silent:
+                self.get_logger().warning(f"{reference.name}: {silent}")
         self.get_logger().info("all trials done")
         return EXIT_DONE
 
@@ -297,20 +298,22 @@ class TrialManagerNode(LifecycleNode):
         self._reference_pub.publish(reference_to_msg(reference, self.get_clock().now().to_msg()))
         return range(trials)
 
-    def wait_for_progress(self, trial_index: int) -> LearningProgress | None:
-        """The learner's report on a trial (None if it is not sent within ``learner_timeout``)."""
-        self.spin_until(lambda: trial_index in self.progress, self.learner_timeout)
-        return self.progress.get(trial_index)
+    def wait_for_progress(self, trial_index: int, check_stop: Callable[[], None] = lambda: None
+                          ) -> LearningProgress:
+        """The learner's report on a trial; :class:`TrialAborted` if it is silent or gone."""
+        self._wait_for_learner(lambda: trial_index in self.progress, f"progress on trial {trial_index}",
+                               check_stop)
+        return self.progress[trial_index]
 
-    def _wait_for_input(self, trial_index: int, check_stop: Callable[[], None]) -> InputTrajectoryData:
-        """The learner's input for this trial; :class:`TrialAborted` if it is silent or gone."""
+    def _wait_for_learner(self, ready: Callable[[], bool], what: str, check_stop: Callable[[], None]) -> None:
+        """Spin until ``ready()``; :class:`TrialAborted` if the learner is silent or gone."""
         deadline = time.monotonic() + self.learner_timeout
         absent_since: float | None = None
-        while trial_index not in self._inputs:
+        while not ready():
             check_stop()
             now = time.monotonic()
             if now >= deadline:
-                raise TrialAborted(f"learner silent: no input for this trial within {self.learner_timeout} s")
+                raise TrialAborted(f"learner silent: no {what} within {self.learner_timeout} s")
             if self._input_sub.get_publisher_count() == 0:
                 absent_since = absent_since or now
                 if now - absent_since > _LEARNER_GONE_GRACE_S:
@@ -318,7 +321,6 @@ class TrialManagerNode(LifecycleNode):
             else:
                 absent_since = None
             self.executor_.spin_once(timeout_sec=0.05)
-        return self._inputs.pop(trial_index)
 
     def _reset_arm(self) -> np.ndarray:
         """Reset (home) the arm and return its initial state."""
@@ -364,7 +366,8 @@ class TrialManagerNode(LifecycleNode):
             check_stop()
 
         try:
-            received = self._wait_for_input(trial_index, check)
+            self._wait_for_learner(lambda: trial_index in self._inputs, "input for this trial", check)
+            received = self._inputs.pop(trial_index)
             inputs = np.array(received.inputs)
             reason = self._limits.check_inputs(inputs)
             if reason is not None:
