@@ -4,10 +4,17 @@ The simulator, the learner and the trial manager (``serve:=true``) run as proces
 loopback DDS. The test side is a plain rclpy ``ActionClient`` written against the .action
 definition only (``aimole_msgs/action/LearnMotion``), with the reference built as a
 ``trajectory_msgs/JointTrajectory`` by hand, and the standard lifecycle services
-(``lifecycle_msgs/srv/ChangeState``) that ``ros2 lifecycle set`` uses.
+(``lifecycle_msgs/srv/ChangeState``) that ``ros2 lifecycle set`` uses. The last test drives
+``aimole serve`` the same way, as a user's action client would.
 """
 
 from __future__ import annotations
+
+import select
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -18,11 +25,13 @@ from builtin_interfaces.msg import Duration
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.action import ActionClient
+from rosbags.highlevel import AnyReader
 from scara_task import reference_motions
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from aimole_ros import topics
+from aimole_ros.experiment import experiment_environment
 from ros_harness import DURATION, JOINTS, SAMPLE_TIME, NodeProcesses, Probe
 
 pytestmark = pytest.mark.timeout(240)
@@ -198,3 +207,45 @@ def test_a_cancelled_goal_stops_with_zero_torque_and_keeps_what_was_learned(rig)
     # a trial the cancel cut is reported as aborted (and not learned from)
     assert all("goal cancelled" in r.abort_reason for r in rig.results
                if r.reference_name == "long" and r.aborted)
+
+
+def test_aimole_serve_serves_goals_until_ctrl_c_and_exits_130_with_zero_torque(tmp_path):
+    run_dir = tmp_path / "run"
+    serve = subprocess.Popen([sys.executable, "-m", "aimole_ros.cli", "serve", "--output", str(run_dir)],
+                             env=experiment_environment(), stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    try:
+        deadline = time.monotonic() + 90.0
+        while not any("serving /aimole/learn_motion" in line for line in lines):
+            assert time.monotonic() < deadline and serve.poll() is None, "".join(lines)
+            if select.select([serve.stdout], [], [], 1.0)[0]:
+                lines.append(serve.stdout.readline())
+        with Probe("serve_client") as probe:
+            client = ActionClient(probe.node, LearnMotion, "/aimole/learn_motion")
+            assert client.wait_for_server(timeout_sec=30.0)
+            feedback: list = []
+            sent = client.send_goal_async(_goal("served", _trajectory(SWEEP), 2),
+                                          feedback_callback=lambda msg: feedback.append(msg.feedback))
+            assert probe.spin_until(sent.done, 30.0) and sent.result().accepted
+            answer = sent.result().get_result_async()
+            assert probe.spin_until(answer.done, 120.0)
+            assert answer.result().result.success, answer.result().result.message
+            assert probe.spin_until(lambda: len(feedback) == 2, 10.0)
+        serve.send_signal(signal.SIGINT)
+        rest, _ = serve.communicate(timeout=60)
+    finally:
+        if serve.poll() is None:
+            serve.kill()
+    output = "".join(lines) + rest
+    assert serve.returncode == 130, output
+    assert "interrupted" in output and str(run_dir.resolve()) in output
+    with AnyReader([run_dir / "bag"]) as reader:
+        commands = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
+                    if c.topic == "/effort_controller/commands"]
+        results = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
+                   if c.topic == "/aimole/trial_result"]
+    assert [(r.reference_name, r.trial_index, r.aborted) for r in results] == [
+        ("served", 0, False), ("served", 1, False)]
+    assert list(commands[-1].data) == [0.0, 0.0]  # the arm is left unpowered
+    assert (run_dir / "summary.json").is_file()
