@@ -133,3 +133,32 @@ def test_every_parameter_in_the_file_and_the_launch_file_is_declared(tmp_path, m
                 node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_every_node_parameter_is_described_read_only_and_ranged(tmp_path, monkeypatch):
+    """``ros2 param describe`` shows text and range; ``ros2 param set`` mid-run is refused."""
+    from rclpy.parameter import Parameter
+
+    monkeypatch.chdir(tmp_path)  # the recorder opens its default bag folder here
+    rclpy.init(args=["test", "--ros-args", "--params-file", str(PARAMETER_FILE)])
+    try:
+        for launched in launch_nodes():
+            node = _constructed_node(launched["executable"])
+            try:
+                names = [n for n in node._parameters if n != "use_sim_time"]  # rclpy's own
+                assert names, launched["name"]
+                for name in names:
+                    described = node.describe_parameter(name)
+                    where = f"{launched['name']}.{name}"
+                    assert described.description and described.read_only, where
+                    value = node.get_parameter(name).value
+                    if isinstance(value, (int, float)) and not isinstance(value, bool):
+                        ranges = described.floating_point_range or described.integer_range
+                        assert ranges and ranges[0].from_value <= value <= ranges[0].to_value, where
+                refused = node.set_parameters([Parameter(names[0], value=node.get_parameter(
+                    names[0]).value)])
+                assert not refused[0].successful and "read-only" in refused[0].reason
+            finally:
+                node.destroy_node()
+    finally:
+        rclpy.shutdown()

@@ -27,7 +27,8 @@ and never applied. Torques beyond the motor limits are saturated, and the satura
 (throttled to once a second). Streams use reliable QoS with a 1000-deep queue, so a lockstep
 manager can send a whole trial without losing a sample.
 
-ROS parameters (read once at start): ``sample_time``, ``noise_std``, ``mode``, ``seed``,
+ROS parameters (read once at start, so declared read-only, each with its range):
+``sample_time``, ``noise_std``, ``mode``, ``seed``,
 ``command_timeout``, ``initial_pose`` and every field of :class:`sim_scara.ScaraParams` under
 its own name (e.g. ``payload_mass``, ``torque_limits``, ``backlash``, ``elastic_payload``).
 """
@@ -43,7 +44,8 @@ from typing import Sequence
 
 import numpy as np
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -67,14 +69,41 @@ STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 
+#: name -> (default, description, (low, high) or None for no range).
 _NODE_PARAMETERS = {
-    "sample_time": (0.01, "input hold and measurement period (s)"),
-    "noise_std": (DEFAULT_ANGLE_NOISE, "angle noise std (rad); velocity noise is 50/s times it"),
-    "mode": ("lockstep", "lockstep (one command, one step, one state) or realtime (timer, ZOH)"),
-    "seed": (0, "seed of the measurement noise"),
-    "command_timeout": (5, "realtime: samples without a command before torque drops to zero"),
-    "initial_pose": (list(HOME_POSE), "joint angles (rad) of the initial state, at rest"),
+    "sample_time": (0.01, "input hold and measurement period (s)", (1e-4, 1.0)),
+    "noise_std": (DEFAULT_ANGLE_NOISE, "angle noise std (rad); velocity noise is 50/s times it",
+                  (0.0, math.inf)),
+    "mode": ("lockstep", "lockstep (one command, one step, one state) or realtime (timer, ZOH)",
+             None),
+    "seed": (0, "seed of the measurement noise", (0, 2**31 - 1)),
+    "command_timeout": (5, "realtime: samples without a command before torque drops to zero",
+                        (1, 1_000_000)),
+    "initial_pose": (list(HOME_POSE), "joint angles (rad) of the initial state, at rest", None),
 }
+
+
+def _descriptor(default: object, text: str, bounds: tuple | None) -> ParameterDescriptor:
+    """Read-only descriptor (the node reads its parameters once) with the range of a number.
+
+    Dynamic typing lets "-p noise_std:=0" (an integer literal) set a float parameter; the
+    values are converted and validated by the node and by ScaraParams.
+    """
+    descriptor = ParameterDescriptor(description=text, dynamic_typing=True, read_only=True)
+    if bounds is not None and isinstance(default, int) and not isinstance(default, bool):
+        descriptor.integer_range = [IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]),
+                                                 step=1)]
+    elif bounds is not None:
+        descriptor.floating_point_range = [FloatingPointRange(
+            from_value=float(bounds[0]), to_value=float(bounds[1]), step=0.0)]
+    return descriptor
+
+
+def _physics_bounds(default: object) -> tuple | None:
+    """Every scalar physical parameter of :class:`ScaraParams` is >= 0 (None: no range)."""
+    if isinstance(default, bool) or not isinstance(default, (int, float)):
+        return None
+    return (0, 2**62) if isinstance(default, int) else (0.0, math.inf)
 
 
 def _parameter_default(value: object) -> object:
@@ -98,17 +127,15 @@ class ScaraSimNode(Node):
 
     def __init__(self, **node_options: object) -> None:
         super().__init__("scara_sim", **node_options)
-        # Dynamic typing lets "-p noise_std:=0" (an integer literal) set a float parameter;
-        # the values are converted and validated below and by ScaraParams.
-        values = {name: self.declare_parameter(name, default, ParameterDescriptor(
-                      description=text, dynamic_typing=True)).value
-                  for name, (default, text) in _NODE_PARAMETERS.items()}
+        values = {name: self._declare(name, default, _descriptor(default, text, bounds))
+                  for name, (default, text, bounds) in _NODE_PARAMETERS.items()}
         defaults = ScaraParams()
-        physics = {field.name: self.declare_parameter(
-                       field.name, _parameter_default(getattr(defaults, field.name)),
-                       ParameterDescriptor(description="see sim_scara/README.md",
-                                           dynamic_typing=True)).value
-                   for field in dataclasses.fields(ScaraParams)}
+        physics = {}
+        for field in dataclasses.fields(ScaraParams):
+            default = _parameter_default(getattr(defaults, field.name))
+            physics[field.name] = self._declare(field.name, default, _descriptor(
+                default, f"ScaraParams.{field.name}, see sim_scara/README.md",
+                _physics_bounds(default)))
         self.mode = str(values["mode"])
         if self.mode not in MODES:
             raise ValueError(f"parameter mode must be one of {MODES}, got {self.mode!r}")
@@ -134,6 +161,13 @@ class ScaraSimNode(Node):
             f"{self.arm.substeps} RK4 substeps, torque limits {self.arm.params.torque_limits} N m")
 
     # ------------------------------------------------------------------ helpers
+    def _declare(self, name: str, default: object, descriptor: ParameterDescriptor) -> object:
+        """Declare one parameter; a value outside its range is a ``ValueError`` naming it."""
+        try:
+            return self.declare_parameter(name, default, descriptor).value
+        except InvalidParameterValueException as error:
+            raise ValueError(f"parameter {name}: {error}") from None
+
     def _publish(self, measured: np.ndarray, effort: np.ndarray) -> None:
         msg = JointState()
         msg.header.stamp = self.get_clock().now().to_msg()
@@ -195,7 +229,8 @@ class ScaraSimNode(Node):
 
 def _argument_parser() -> argparse.ArgumentParser:
     lines = [f"  {name:<24} {help_text} (default {default!r})"
-             for name, (default, help_text) in _NODE_PARAMETERS.items()]
+             + ("" if bounds is None else f" [{bounds[0]}, {bounds[1]}]")
+             for name, (default, help_text, bounds) in _NODE_PARAMETERS.items()]
     defaults = ScaraParams()
     lines += [f"  {field.name:<24} physical parameter (default "
               f"{_parameter_default(getattr(defaults, field.name))!r})"
