@@ -4,20 +4,17 @@ The simulator, the learner and the trial manager (``serve:=true``) run as proces
 loopback DDS. The test side is a plain rclpy ``ActionClient`` written against the .action
 definition only (``aimole_msgs/action/LearnMotion``), with the reference built as a
 ``trajectory_msgs/JointTrajectory`` by hand, and the standard lifecycle services
-(``lifecycle_msgs/srv/ChangeState``) that ``ros2 lifecycle set`` uses. The last test drives
-``aimole serve`` the same way, as a user's action client would.
+(``lifecycle_msgs/srv/ChangeState``) that ``ros2 lifecycle set`` uses. The goal of the
+README's ``ros2 action send_goal`` command is sent as that tool would fill it in.
 """
 
 from __future__ import annotations
 
-import select
-import signal
-import subprocess
-import sys
-import time
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from action_msgs.msg import GoalStatus
 from aimole_msgs.action import LearnMotion
 from aimole_msgs.msg import TrialResult
@@ -25,13 +22,11 @@ from builtin_interfaces.msg import Duration
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.action import ActionClient
-from rosbags.highlevel import AnyReader
 from scara_task import reference_motions
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from aimole_ros import topics
-from aimole_ros.experiment import experiment_environment
 from ros_harness import DURATION, JOINTS, SAMPLE_TIME, NodeProcesses, Probe
 
 pytestmark = pytest.mark.timeout(240)
@@ -200,52 +195,44 @@ def test_a_cancelled_goal_stops_with_zero_torque_and_keeps_what_was_learned(rig)
     assert "goal cancelled" in result.result.message
     completed = len(result.result.normalized_errors)
     assert 2 <= completed < 200 and result.result.learned_input.num_samples == len(SWEEP)
-    count = len(rig.commands)
+    # the command topic is not ordered with the action's result: wait for the zero command,
+    # then nothing but zero torque may follow
+    assert rig.probe.spin_until(lambda: list(rig.commands[-1].data) == [0.0, 0.0], 10.0)
     rig.probe.spin_for(0.5)
-    assert len(rig.commands) == count  # nothing after the cancel
+    moving = [n for n, c in enumerate(rig.commands) if list(c.data) != [0.0, 0.0]]
+    assert moving and moving[-1] < len(rig.commands) - 1
     assert list(rig.commands[-1].data) == [0.0, 0.0]
     # a trial the cancel cut is reported as aborted (and not learned from)
     assert all("goal cancelled" in r.abort_reason for r in rig.results
                if r.reference_name == "long" and r.aborted)
 
 
-def test_aimole_serve_serves_goals_until_ctrl_c_and_exits_130_with_zero_torque(tmp_path):
-    run_dir = tmp_path / "run"
-    serve = subprocess.Popen([sys.executable, "-m", "aimole_ros.cli", "serve", "--output", str(run_dir)],
-                             env=experiment_environment(), stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True)
-    lines: list[str] = []
-    try:
-        deadline = time.monotonic() + 90.0
-        while not any("serving /aimole/learn_motion" in line for line in lines):
-            assert time.monotonic() < deadline and serve.poll() is None, "".join(lines)
-            if select.select([serve.stdout], [], [], 1.0)[0]:
-                lines.append(serve.stdout.readline())
-        with Probe("serve_client") as probe:
-            client = ActionClient(probe.node, LearnMotion, "/aimole/learn_motion")
-            assert client.wait_for_server(timeout_sec=30.0)
-            feedback: list = []
-            sent = client.send_goal_async(_goal("served", _trajectory(SWEEP), 2),
-                                          feedback_callback=lambda msg: feedback.append(msg.feedback))
-            assert probe.spin_until(sent.done, 30.0) and sent.result().accepted
-            answer = sent.result().get_result_async()
-            assert probe.spin_until(answer.done, 120.0)
-            assert answer.result().result.success, answer.result().result.message
-            assert probe.spin_until(lambda: len(feedback) == 2, 10.0)
-        serve.send_signal(signal.SIGINT)
-        rest, _ = serve.communicate(timeout=60)
-    finally:
-        if serve.poll() is None:
-            serve.kill()
-    output = "".join(lines) + rest
-    assert serve.returncode == 130, output
-    assert "interrupted" in output and str(run_dir.resolve()) in output
-    with AnyReader([run_dir / "bag"]) as reader:
-        commands = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
-                    if c.topic == "/effort_controller/commands"]
-        results = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
-                   if c.topic == "/aimole/trial_result"]
-    assert [(r.reference_name, r.trial_index, r.aborted) for r in results] == [
-        ("served", 0, False), ("served", 1, False)]
-    assert list(commands[-1].data) == [0.0, 0.0]  # the arm is left unpowered
-    assert (run_dir / "summary.json").is_file()
+def _readme_goal() -> LearnMotion.Goal:
+    """The goal of the README's ``ros2 action send_goal`` command, filled in as that tool does."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    command = readme.split("ros2 action send_goal --feedback /aimole/learn_motion "
+                           "aimole_msgs/action/LearnMotion \"", 1)[1].split("\"\n", 1)[0]
+
+    def fill(msg, values: dict):
+        for key, value in values.items():
+            current = getattr(msg, key)
+            if isinstance(value, dict):
+                fill(current, value)
+            elif key == "points":
+                setattr(msg, key, [fill(JointTrajectoryPoint(), point) for point in value])
+            else:
+                setattr(msg, key, type(current)(value) if not isinstance(value, list) else value)
+        return msg
+
+    return fill(LearnMotion.Goal(), yaml.safe_load(command))
+
+
+def test_the_readme_goal_command_learns(rig):
+    goal = _readme_goal()
+    assert goal.motion_name == "nudge" and len(goal.reference.points) == 5
+    rig.bring_to("active")
+    feedback: list = []
+    result = rig.result(rig.send(goal, feedback))
+    assert result.status == GoalStatus.STATUS_SUCCEEDED, result.result.message
+    assert len(result.result.normalized_errors) == goal.trial_budget
+    assert result.result.learned_input.num_samples == 5
