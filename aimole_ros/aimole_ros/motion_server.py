@@ -33,14 +33,13 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.action.server import ServerGoalHandle
 from rclpy.task import Future
 
+from aimole_ros import topics
 from aimole_ros.conversions import (MotionGoal, MotionOutcome, feedback_from_progress,
                                     motion_goal_from_msg, refused_result)
 
 if TYPE_CHECKING:  # the node imports this module
     from aimole_ros.trial_manager_node import TrialManagerNode
 
-#: Name of the action.
-ACTION_NAME = "/aimole/learn_motion"
 
 
 class TrialAborted(Exception):
@@ -69,7 +68,7 @@ class MotionServer:
         self._node = node
         self._run: _Run | None = None
         self.interrupted = False  # True if SIGINT/SIGTERM ended a goal's trial
-        self._server = ActionServer(node, LearnMotion, ACTION_NAME, self._execute,
+        self._server = ActionServer(node, LearnMotion, topics.LEARN_MOTION, self._execute,
                                     goal_callback=lambda goal: GoalResponse.ACCEPT,
                                     cancel_callback=lambda handle: CancelResponse.ACCEPT)
 

@@ -33,7 +33,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rich.console import Console
 
-from aimole_ros.motion_server import ACTION_NAME
+from aimole_ros.topics import LEARN_MOTION
 from aimole_ros.node_main import raise_keyboard_interrupt
 
 #: The processes of a rig, in start order: (name, module run with ``python -m``).
@@ -209,7 +209,7 @@ class Rig:
         self.node = rclpy.create_node("aimole_client", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.action = ActionClient(self.node, LearnMotion, ACTION_NAME)
+        self.action = ActionClient(self.node, LearnMotion, LEARN_MOTION)
 
     def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Process callbacks until ``done()`` or ``timeout``; :class:`NodeFailed` if a node died."""
@@ -244,7 +244,7 @@ class Rig:
             if not self.spin_until(future.done, _STARTUP_TIMEOUT_S) or not future.result().success:
                 raise NodeFailed(f"the trial manager refused lifecycle transition {transition}")
         if not self.spin_until(self.action.server_is_ready, _STARTUP_TIMEOUT_S):
-            raise NodeFailed(f"no action server {ACTION_NAME} within {_STARTUP_TIMEOUT_S} s")
+            raise NodeFailed(f"no action server {LEARN_MOTION} within {_STARTUP_TIMEOUT_S} s")
 
     def stop(self) -> None:
         """Stop every process in :data:`STOP_ORDER` and leave our context."""

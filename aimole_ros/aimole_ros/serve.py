@@ -21,8 +21,8 @@ from pathlib import Path
 from aimole_core import MODES
 from rich.console import Console
 
-from aimole_ros.motion_server import ACTION_NAME
 from aimole_ros.rig import ExperimentSettings, NodeFailed, Rig, write_report_into
+from aimole_ros.topics import LEARN_MOTION
 
 #: Exit code after Ctrl-C (128 + SIGINT), as a shell reports it.
 EXIT_INTERRUPTED = 130
@@ -51,7 +51,7 @@ def serve(settings: ExperimentSettings, simulate: bool, console: Console | None 
     code = 1
     try:
         rig.start()
-        console.print(f"serving {ACTION_NAME} (aimole_msgs/action/LearnMotion); Ctrl-C to stop",
+        console.print(f"serving {LEARN_MOTION} (aimole_msgs/action/LearnMotion); Ctrl-C to stop",
                       highlight=False)
         rig.spin_until(lambda: False, float("inf"))
     except KeyboardInterrupt:

@@ -2,7 +2,8 @@
 
 One table shared by the nodes, the recorder and the replay tool, so that a publisher and its
 subscribers (and the bag's ``offered_qos_profiles``) can never disagree: :data:`EXPERIMENT_TOPICS`
-(and the reset service ``/scara/reset``, ``std_srvs/srv/Trigger``).
+(and the reset service ``/scara/reset``, ``std_srvs/srv/Trigger``, and the action
+``/aimole/learn_motion``, ``aimole_msgs/action/LearnMotion``).
 
 The streaming topics are reliable with a deep queue because the lockstep simulator answers
 every command with exactly one joint state: a dropped sample would stall the trial.
@@ -22,6 +23,8 @@ TRIAL_RESULT = "/aimole/trial_result"
 PROGRESS = "/aimole/progress"
 LEARNER_CONFIG = "/aimole/learner_config"
 RESET_SERVICE = "/scara/reset"
+#: The action ``aimole_msgs/action/LearnMotion`` of the trial manager.
+LEARN_MOTION = "/aimole/learn_motion"
 
 
 def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:

@@ -1,45 +1,40 @@
 """ROS 2 managed (lifecycle) node ``trial_manager``: learns motions as trials on the arm.
 
-It commands nothing unless it is **active** (its command publisher is a lifecycle publisher);
-deactivating it, or shutting it down while active, commands zero torque first, and a trial that
-is running then ends as aborted. Two ways to run it:
-
-* ``serve:=true`` (``aimole serve``): it starts unconfigured; a lifecycle manager (``aimole
-  serve``, ``ros2 lifecycle set /trial_manager configure`` then ``activate``) brings it up, and it
-  serves the action ``/aimole/learn_motion`` (``aimole_msgs/action/LearnMotion``, see
-  :mod:`aimole_ros.motion_server`) until Ctrl-C;
-* otherwise it configures and activates itself, learns every motion of ``references`` for
-  ``trials_per_reference`` trials and exits.
+It commands nothing unless **active** (its command publisher is a lifecycle publisher);
+deactivating it, or shutting it down while active, commands zero torque first, and a running
+trial then ends as aborted. With ``serve:=true`` (``aimole serve``) it starts unconfigured, a
+lifecycle manager (``aimole serve``, ``ros2 lifecycle set``) configures and activates it, and it
+serves the action ``/aimole/learn_motion`` (:mod:`aimole_ros.motion_server`) until Ctrl-C;
+otherwise it configures and activates itself, learns every motion of ``references`` for
+``trials_per_reference`` trials and exits.
 
 Learning one motion: publish it on ``/aimole/reference`` (the learner starts afresh on it), then
 for every trial:
 
 1. wait for the learner's ``/aimole/input_trajectory`` for this motion and trial index;
 2. reset the arm through the ``std_srvs/Trigger`` service ``reset_service`` (``/scara/reset`` in
-   the simulator; on a real arm the same service is offered by a homing routine that drives the
-   arm to its home pose and waits until it is at rest);
+   the simulator; on a real arm a homing routine that drives the arm home and waits for rest);
 3. stream one torque per sample on ``/effort_controller/commands`` (ros2_control
    ``forward_command_controller``, joint order ``joint_names``). ``timing: lockstep`` waits for
    the joint state that answers each command (simulator); ``timing: realtime`` sends at the
    sample rate and samples the latest joint state at every tick (hardware);
 4. collect ``/joint_states`` by joint name into the state ``[positions, velocities]``;
-5. publish ``/aimole/trial_result`` and wait for the learner's ``/aimole/progress`` on it.
+5. publish ``/aimole/trial_result`` (a goal then waits for the learner's ``/aimole/progress``).
 
 Safety (:mod:`aimole_ros.safety`): an input above the torque limits, a joint outside its range,
 a tracking error above the reference's excursion plus ``tracking_error_margin``, a non-finite
 state, a robot silent for ``robot_timeout`` or a learner silent for ``learner_timeout`` (or gone
 from the graph) ends the trial: zero torque is commanded, the reason is logged and sent as
 ``TrialResult.abort_reason`` (what was applied and measured is kept, later samples are padded as
-that reason says), and the motion stops (the goal is aborted with that reason; without
-``serve`` the node exits with code 1) so that an operator looks at the rig before it moves again.
+that reason says), and the motion stops (its goal is aborted; without ``serve`` the node exits
+with code 1) so that an operator looks at the rig before it moves again.
 
-Before the first trial it waits until the simulator/arm, the learner and (if ``recorder_node``
-is set) the recorder are matched, because DDS discovery is not instant and a publisher's first
-messages would otherwise be lost; a goal that arrives while one of them is missing is refused.
+Before the first trial the simulator/arm, the learner and (if ``recorder_node`` is set) the
+recorder must be matched (DDS discovery is not instant; a publisher's first messages would be
+lost): it waits for them up to ``startup_timeout``.
 
-Exit code of :func:`main`: 0 all trials done (or, serving, stopped by SIGINT/SIGTERM), 1 a
-trial was aborted (or the node was interrupted in a trial), 2 the peers never appeared, 3 a
-parameter is invalid.
+Exit code of :func:`main`: 0 all trials done (serving: stopped by SIGINT/SIGTERM between
+trials), 1 a trial was aborted or interrupted, 2 the peers never appeared, 3 a bad parameter.
 """
 
 from __future__ import annotations
@@ -91,10 +86,10 @@ class TrialManagerNode(LifecycleNode):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         values = declare_parameters(self, PARAMETERS)
-        self._joint_names = tuple(values["joint_names"])
-        self._state_names = tuple(joint_state_names(self._joint_names))
+        self.joint_names = tuple(values["joint_names"])
+        self._state_names = tuple(joint_state_names(self.joint_names))
         self._limits = SafetyLimits(
-            self._joint_names, np.array(values["torque_limits"]),
+            self.joint_names, np.array(values["torque_limits"]),
             np.array(values["joint_lower_limits"]), np.array(values["joint_upper_limits"]),
             float(values["tracking_error_margin"]))
         self._timing = values["timing"]
@@ -102,12 +97,12 @@ class TrialManagerNode(LifecycleNode):
             raise ValueError(f"timing {self._timing!r} must be one of {TIMING_MODES}")
         self.serving = bool(values["serve"])
         self._trials = int(values["trials_per_reference"])
-        self._sample_time = float(values["sample_time"])
+        self.sample_time = float(values["sample_time"])
         self.arm = ArmSpec(joint_lower=tuple(self._limits.joint_lower),
                            joint_upper=tuple(self._limits.joint_upper))
         self._references = [] if self.serving else experiment_references(
-            list(values["references"]), self._sample_time, float(values["duration"]),
-            self._joint_names, self._limits)
+            list(values["references"]), self.sample_time, float(values["duration"]),
+            self.joint_names, self._limits)
         self._robot_timeout = float(values["robot_timeout"])
         self.learner_timeout = float(values["learner_timeout"])
         self.startup_timeout = float(values["startup_timeout"])
@@ -125,16 +120,6 @@ class TrialManagerNode(LifecycleNode):
         self.motions: MotionServer | None = None
         self.executor_ = SingleThreadedExecutor()
         self.executor_.add_node(self)
-
-    @property
-    def joint_names(self) -> tuple[str, ...]:
-        """The joints, in the command order."""
-        return self._joint_names
-
-    @property
-    def sample_time(self) -> float:
-        """The sample time [s]."""
-        return self._sample_time
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Create the publishers, subscriptions, the reset client and (serving) the action."""
@@ -189,18 +174,13 @@ class TrialManagerNode(LifecycleNode):
         return super().on_cleanup(state)
 
     @property
-    def motions_interrupted(self) -> bool:
-        """True if SIGINT/SIGTERM cut a goal's trial."""
-        return self.motions is not None and self.motions.interrupted
-
-    @property
     def active(self) -> bool:
         """True in the lifecycle state ``active`` (torques may be commanded)."""
         return self._active
 
     def _on_joint_state(self, msg: JointState) -> None:
         try:
-            state = joint_state_sample(msg, self._joint_names)
+            state = joint_state_sample(msg, self.joint_names)
         except MessageError as error:
             self.get_logger().error(f"rejected joint state: {error}")
             return
@@ -209,7 +189,7 @@ class TrialManagerNode(LifecycleNode):
 
     def _on_input(self, msg: InputTrajectory) -> None:
         try:
-            data = input_trajectory_from_msg(msg, self._joint_names)
+            data = input_trajectory_from_msg(msg, self.joint_names)
             check_input(data, self._reference, self._motion_trials)
         except MessageError as error:
             self.get_logger().error(f"rejected input trajectory: {error}")
@@ -240,7 +220,7 @@ class TrialManagerNode(LifecycleNode):
     def command_zero(self) -> None:
         """Command zero torque on every joint (only while active: else nothing is sent)."""
         if self._active:
-            self._command_pub.publish(effort_command_msg(np.zeros(len(self._joint_names))))
+            self._command_pub.publish(effort_command_msg(np.zeros(len(self.joint_names))))
 
     def missing_peer(self) -> str | None:
         """What of arm, learner and recorder is not matched now, or None."""
@@ -334,7 +314,7 @@ class TrialManagerNode(LifecycleNode):
         # after a short settle (in lockstep nothing else arrives until the first command).
         if not self.spin_until(lambda: len(self._received_states) > 0, self._robot_timeout):
             raise TrialAborted(f"robot silent: no joint state within {self._robot_timeout} s of the reset")
-        self.spin_for(max(0.02, 2.0 * self._sample_time))
+        self.spin_for(max(0.02, 2.0 * self.sample_time))
         return self._received_states[-1]
 
     def run_trial(self, trial_index: int, check_stop: Callable[[], None]) -> InputTrajectoryData:
@@ -375,7 +355,7 @@ class TrialManagerNode(LifecycleNode):
             initial = self._reset_arm()
             measured.append(initial)
             self._raise_if_unsafe(0, initial)
-            self._bounds = self._limits.tracking_bounds(reference.positions, initial[: len(self._joint_names)])
+            self._bounds = self._limits.tracking_bounds(reference.positions, initial[: len(self.joint_names)])
             self._stream(reference, inputs, applied, measured, check)
         except (TrialAborted, KeyboardInterrupt) as abort:
             self.command_zero()
@@ -413,7 +393,7 @@ class TrialManagerNode(LifecycleNode):
                     raise TrialAborted(silent)
                 state = self._received_states[before]
             else:
-                tick = start + (n + 1) * self._sample_time
+                tick = start + (n + 1) * self.sample_time
                 while (now := time.monotonic()) < tick:  # wake at the tick, not a poll period later
                     self.executor_.spin_once(timeout_sec=tick - now)
                 if len(self._received_states) > last_count:
@@ -426,9 +406,9 @@ class TrialManagerNode(LifecycleNode):
 
     def _publish_result(self, reference: Reference, trial_index: int, applied: list, measured: list, reason: str) -> None:
         # A completed trial is complete and finite: padding changes only an aborted one.
-        inputs = padded_inputs(applied, reference.num_samples, len(self._joint_names))
+        inputs = padded_inputs(applied, reference.num_samples, len(self.joint_names))
         states = padded_states(measured, reference.num_samples, len(self._state_names))
-        trial = TrialData(trial_index, reference.name, reference.sample_time, self._joint_names,
+        trial = TrialData(trial_index, reference.name, reference.sample_time, self.joint_names,
                           inputs, self._state_names, states, aborted=bool(reason),
                           abort_reason=reason)
         self._result_pub.publish(trial_result_to_msg(trial, self.get_clock().now().to_msg()))
@@ -461,7 +441,8 @@ def main(args: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         if node is not None:
             # serving, Ctrl-C is the way to stop; a trial it cut is reported like any abort
-            code = EXIT_DONE if node.serving and not node.motions_interrupted else EXIT_ABORTED
+            cut = node.motions is not None and node.motions.interrupted
+            code = EXIT_DONE if node.serving and not cut else EXIT_ABORTED
             node.get_logger().warning("interrupted: zero torque commanded")
     finally:
         if node is not None:
