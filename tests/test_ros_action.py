@@ -236,3 +236,13 @@ def test_the_readme_goal_command_learns(rig):
     assert result.status == GoalStatus.STATUS_SUCCEEDED, result.result.message
     assert len(result.result.normalized_errors) == goal.trial_budget
     assert result.result.learned_input.num_samples == 5
+
+
+def test_shutting_down_the_active_torque_node_commands_zero_torque_and_ends_it(rig):
+    # last in this module: the node is finalized afterwards
+    rig.bring_to("active")
+    before = len(rig.commands)
+    rig.transition(Transition.TRANSITION_ACTIVE_SHUTDOWN)
+    assert rig.probe.spin_until(lambda: len(rig.commands) > before, 10.0)
+    assert list(rig.commands[-1].data) == [0.0, 0.0]
+    assert rig.nodes.wait("trial_manager", 30.0) == 0  # a finalized node has nothing left to do

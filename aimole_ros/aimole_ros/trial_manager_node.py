@@ -117,6 +117,7 @@ class TrialManagerNode(LifecycleNode):
         self._awaiting_first = True
         self._bounds: np.ndarray | None = None  # tracking-error bounds of the running trial
         self._active = False
+        self.finalized = False  # shut down through the lifecycle
         self.motions: MotionServer | None = None
         self.executor_ = SingleThreadedExecutor()
         self.executor_.add_node(self)
@@ -154,10 +155,11 @@ class TrialManagerNode(LifecycleNode):
         return super().on_deactivate(state)
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Command zero torque if active, then stop commanding."""
+        """Command zero torque if active, then stop commanding (serving: the node exits)."""
         if self._active:
             self.command_zero()
             self._active = False
+        self.finalized = True
         return super().on_shutdown(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -429,7 +431,7 @@ def main(args: list[str] | None = None) -> None:
         node = TrialManagerNode()
         if node.serving:
             code = EXIT_DONE
-            while True:
+            while not node.finalized:
                 node.executor_.spin_once(timeout_sec=0.1)
                 if node.motions is not None:
                     node.motions.run_pending()
@@ -446,8 +448,8 @@ def main(args: list[str] | None = None) -> None:
             node.get_logger().warning("interrupted: zero torque commanded")
     finally:
         if node is not None:
-            if node.active:
-                node.trigger_shutdown()  # commands zero torque
+            if not node.finalized:
+                node.trigger_shutdown()  # commands zero torque if active
             node.spin_for(0.2)  # let the zero command and the last result go out
             node.destroy_node()
         rclpy.try_shutdown()

@@ -10,8 +10,13 @@ Every node reads ``config/aimole.yaml`` (or ``params_file:=...``). Arguments:
   ``bag_dir`` parameter, by default time-stamped in the working directory); the trial manager
   then waits for the recorder before its first trial.
 
-``aimole experiment`` starts the same four nodes as plain processes where ``ros2 launch`` is
-not installed.
+The trial manager is a lifecycle node; launched like this (``serve`` false) it configures and
+activates itself, learns the motions of its ``references`` parameter and exits. To serve
+``LearnMotion`` goals instead, run it with ``-p serve:=true`` and bring it up with ``ros2
+lifecycle set /trial_manager configure`` and ``activate`` (what ``aimole serve`` does).
+
+``aimole experiment`` and ``aimole serve`` start the same four nodes as plain processes where
+``ros2 launch`` is not installed.
 """
 
 import os
