@@ -35,7 +35,7 @@ from scara_task import JOINT_NAMES, REFERENCE_NAMES, reference_motions
 
 from aimole_ros import topics
 from aimole_ros.conversions import PHASE_CODES, Reference, reference_to_msg
-from aimole_ros.rig import (_STARTUP_TIMEOUT_S, ExperimentSettings, NodeFailed,  # noqa: F401
+from aimole_ros.rig import (STARTUP_TIMEOUT_S, ExperimentSettings, NodeFailed,  # noqa: F401
                             NodeProcesses, Rig, experiment_environment, write_report_into)
 from aimole_ros.serve import EXIT_INTERRUPTED
 
@@ -140,7 +140,7 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
         # Volatile progress messages sent before our subscription matched would be lost: let
         # discovery pair us with the learner before the first trial can start.
         rig.start(before_manager=lambda: rig.spin_until(
-            lambda: progress_sub.get_publisher_count() > 0, _STARTUP_TIMEOUT_S))
+            lambda: progress_sub.get_publisher_count() > 0, STARTUP_TIMEOUT_S))
         # A terminal gets a live table; a log file or pipe one line per trial as it happens.
         live = Live(progress.render(), console=console, refresh_per_second=4) if console.is_terminal else None
         with live or contextlib.nullcontext():
@@ -194,7 +194,7 @@ def _learn(rig: Rig, motion: Reference, settings: ExperimentSettings, show) -> L
     goal = LearnMotion.Goal(motion_name=motion.name, reference=reference_to_msg(motion),
                             trial_budget=settings.trials, target_tip_rms=settings.target_tip_rms)
     sent = rig.action.send_goal_async(goal)
-    if not rig.spin_until(sent.done, _STARTUP_TIMEOUT_S) or not sent.result().accepted:
+    if not rig.spin_until(sent.done, STARTUP_TIMEOUT_S) or not sent.result().accepted:
         raise NodeFailed(f"the trial manager did not accept the goal for {motion.name}")
     answer = sent.result().get_result_async()
     rig.spin_until(lambda: show() or answer.done(), float("inf"))

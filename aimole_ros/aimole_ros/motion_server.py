@@ -126,10 +126,14 @@ class MotionServer:
                                    f"after {node.startup_timeout} s")
             trials = node.learn(goal.reference, goal.trial_budget)
             for trial_index in trials:
-                check_stop()
                 applied = node.run_trial(trial_index, check_stop)
-                progress = node.wait_for_progress(trial_index, check_stop)
                 last = trial_index == goal.trial_budget - 1
+                try:
+                    progress = node.wait_for_progress(trial_index, check_stop)
+                except (TrialAborted, KeyboardInterrupt) as stop:
+                    if not last:  # waiting for the learner belongs to the next trial, as its input
+                        node.abort_trial(trial_index + 1, stop)
+                    raise
                 feedback = feedback_from_progress(progress, last)
                 outcome.add_trial(feedback, applied)
                 run.handle.publish_feedback(feedback)

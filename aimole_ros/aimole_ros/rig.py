@@ -46,8 +46,8 @@ NODES: tuple[tuple[str, str], ...] = (
 #: Stop order: the trial manager first (it commands zero torque), the recorder last but one so
 #: that it still sees that command, the simulator last.
 STOP_ORDER = ("trial_manager", "learner", "recorder", "scara_sim")
-# How long the nodes may take to appear (discovery, imports on a loaded machine) [s].
-_STARTUP_TIMEOUT_S = 60.0
+#: How long the nodes may take to appear (discovery, imports on a loaded machine) [s].
+STARTUP_TIMEOUT_S = 60.0
 
 
 # How long a process may take to exit after SIGINT before it gets SIGTERM, then SIGKILL [s].
@@ -238,13 +238,13 @@ class Rig:
                 self.nodes.start(name, module, self.settings.node_arguments(name, self.bag_dir))
         change_state = self.node.create_client(ChangeState, "/trial_manager/change_state")
         for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
-            if not self.spin_until(change_state.service_is_ready, _STARTUP_TIMEOUT_S):
-                raise NodeFailed(f"no trial manager lifecycle service within {_STARTUP_TIMEOUT_S} s")
+            if not self.spin_until(change_state.service_is_ready, STARTUP_TIMEOUT_S):
+                raise NodeFailed(f"no trial manager lifecycle service within {STARTUP_TIMEOUT_S} s")
             future = change_state.call_async(ChangeState.Request(transition=Transition(id=transition)))
-            if not self.spin_until(future.done, _STARTUP_TIMEOUT_S) or not future.result().success:
+            if not self.spin_until(future.done, STARTUP_TIMEOUT_S) or not future.result().success:
                 raise NodeFailed(f"the trial manager refused lifecycle transition {transition}")
-        if not self.spin_until(self.action.server_is_ready, _STARTUP_TIMEOUT_S):
-            raise NodeFailed(f"no action server {LEARN_MOTION} within {_STARTUP_TIMEOUT_S} s")
+        if not self.spin_until(self.action.server_is_ready, STARTUP_TIMEOUT_S):
+            raise NodeFailed(f"no action server {LEARN_MOTION} within {STARTUP_TIMEOUT_S} s")
 
     def stop(self) -> None:
         """Stop every process in :data:`STOP_ORDER` and leave our context."""

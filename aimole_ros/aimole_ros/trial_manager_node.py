@@ -42,7 +42,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 import rclpy
@@ -338,7 +338,6 @@ class TrialManagerNode(LifecycleNode):
             After SIGINT/SIGTERM, likewise handled first.
         """
         reference = self._reference
-        count = reference.num_samples
         applied: list[np.ndarray] = []
         measured: list[np.ndarray] = []
 
@@ -360,12 +359,7 @@ class TrialManagerNode(LifecycleNode):
             self._bounds = self._limits.tracking_bounds(reference.positions, initial[: len(self.joint_names)])
             self._stream(reference, inputs, applied, measured, check)
         except (TrialAborted, KeyboardInterrupt) as abort:
-            self.command_zero()
-            cause = "interrupted (SIGINT/SIGTERM)" if isinstance(abort, KeyboardInterrupt) else str(abort)
-            reason = (f"{cause}; applied {len(applied)} of {count} input samples and measured "
-                      f"{len(measured)} of {count + 1} states, the rest padded with zero torque "
-                      "and the last finite state")
-            self._publish_result(reference, trial_index, applied, measured, reason)
+            reason = self.abort_trial(trial_index, abort, applied, measured)
             if isinstance(abort, KeyboardInterrupt):
                 raise
             raise TrialAborted(reason) from None
@@ -373,6 +367,28 @@ class TrialManagerNode(LifecycleNode):
             self.command_zero()  # the controller holds the last command: stop pushing
         self._publish_result(reference, trial_index, applied, measured, "")
         return received
+
+    def abort_trial(self, trial_index: int, abort: BaseException, applied: Sequence = (),
+                    measured: Sequence = ()) -> str:
+        """Command zero torque and publish the trial as aborted; return the reason given.
+
+        Parameters
+        ----------
+        trial_index : int
+            The trial ended (or, with nothing applied, the trial about to begin).
+        abort : TrialAborted or KeyboardInterrupt
+            What ended it.
+        applied, measured : sequence of ndarray
+            Input samples applied and states measured before the end.
+        """
+        self.command_zero()
+        count = self._reference.num_samples
+        cause = "interrupted (SIGINT/SIGTERM)" if isinstance(abort, KeyboardInterrupt) else str(abort)
+        reason = (f"{cause}; applied {len(applied)} of {count} input samples and measured "
+                  f"{len(measured)} of {count + 1} states, the rest padded with zero torque "
+                  "and the last finite state")
+        self._publish_result(self._reference, trial_index, list(applied), list(measured), reason)
+        return reason
 
     def _raise_if_unsafe(self, sample: int, state: np.ndarray, target: np.ndarray | None = None) -> None:
         reason = self._limits.check_state(sample, state, target, self._bounds)
