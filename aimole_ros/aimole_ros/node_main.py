@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from typing import Callable, Sequence
 
@@ -67,6 +68,33 @@ def node_arguments(prog: str, description: str, args: Sequence[str] | None,
 def raise_keyboard_interrupt(signum: int, frame: object) -> None:
     """Signal handler (SIGTERM) that stops like Ctrl-C, so the cleanup of ``main`` runs."""
     raise KeyboardInterrupt
+
+
+class StopRequest:
+    """SIGINT and SIGTERM noted as a request, raised as ``KeyboardInterrupt`` where it is safe.
+
+    A ``KeyboardInterrupt`` raised by the signal itself can land inside rclpy's C++ message
+    conversion, which turns it into a ``RuntimeError`` and skips the cleanup that commands zero
+    torque. With this handler the signal only sets :attr:`requested`; the waiting loops call
+    :meth:`check` between two spins.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+        self._previous = {sig: signal.signal(sig, self._note) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    def _note(self, signum: int, frame: object) -> None:
+        self.requested = True
+
+    def check(self) -> None:
+        """Raise ``KeyboardInterrupt`` if a stop was requested."""
+        if self.requested:
+            raise KeyboardInterrupt
+
+    def restore(self) -> None:
+        """Put back the handlers that were installed before."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
 
 
 def spin_until_shutdown(node: Node, period: float = 0.2) -> None:

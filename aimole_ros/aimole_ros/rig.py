@@ -34,7 +34,7 @@ from rclpy.signals import SignalHandlerOptions
 from rich.console import Console
 
 from aimole_ros.topics import LEARN_MOTION
-from aimole_ros.node_main import raise_keyboard_interrupt
+from aimole_ros.node_main import StopRequest
 
 #: The processes of a rig, in start order: (name, module run with ``python -m``).
 NODES: tuple[tuple[str, str], ...] = (
@@ -205,7 +205,7 @@ class Rig:
         # Our own handlers: Ctrl-C and SIGTERM must reach the cleanup, which stops the nodes
         # (they run in their own sessions, so nobody else would).
         rclpy.init(args=[], context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self._previous_sigterm = signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
+        self._stop = StopRequest()
         self.node = rclpy.create_node("aimole_client", context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -215,6 +215,7 @@ class Rig:
         """Process callbacks until ``done()`` or ``timeout``; :class:`NodeFailed` if a node died."""
         deadline = time.monotonic() + timeout
         while not done():
+            self._stop.check()
             failed = self.nodes.failed()
             if failed is not None:
                 raise NodeFailed(f"{failed[0]} failed (exit code {failed[1]})")
@@ -252,7 +253,7 @@ class Rig:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        signal.signal(signal.SIGTERM, self._previous_sigterm)
+        self._stop.restore()
 
 
 def write_report_into(bag_dir: Path, run_dir: Path, console: Console) -> bool:

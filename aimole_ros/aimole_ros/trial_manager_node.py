@@ -39,7 +39,6 @@ trials), 1 a trial was aborted or interrupted, 2 the peers never appeared, 3 a b
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
 from typing import Callable, Sequence
@@ -62,7 +61,7 @@ from aimole_ros.conversions import (InputTrajectoryData, MessageError, Reference
                                     joint_state_names, joint_state_sample, reference_to_msg,
                                     trial_result_to_msg)
 from aimole_ros.motion_server import MotionServer, TrialAborted
-from aimole_ros.node_main import node_arguments, raise_keyboard_interrupt
+from aimole_ros.node_main import StopRequest, node_arguments
 from aimole_ros.parameters import declare_parameters
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
 from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references
@@ -81,10 +80,18 @@ _LEARNER_GONE_GRACE_S = 2.0
 
 
 class TrialManagerNode(LifecycleNode):
-    """Runs the trials of a motion on the arm and enforces the safety envelope."""
+    """Runs the trials of a motion on the arm and enforces the safety envelope.
 
-    def __init__(self) -> None:
+    Parameters
+    ----------
+    check_signal : callable
+        Raises ``KeyboardInterrupt`` once SIGINT/SIGTERM arrived
+        (:meth:`aimole_ros.node_main.StopRequest.check`); every wait of the node calls it.
+    """
+
+    def __init__(self, check_signal: Callable[[], None] = lambda: None) -> None:
         super().__init__(NODE_NAME)
+        self._check_signal = check_signal
         values = declare_parameters(self, PARAMETERS)
         self.joint_names = tuple(values["joint_names"])
         self._state_names = tuple(joint_state_names(self.joint_names))
@@ -209,6 +216,7 @@ class TrialManagerNode(LifecycleNode):
         """Process callbacks until ``done()`` or ``timeout`` seconds; return ``done()``."""
         deadline = time.monotonic() + timeout
         while not done():
+            self._check_signal()
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
                 return False
@@ -292,6 +300,7 @@ class TrialManagerNode(LifecycleNode):
         deadline = time.monotonic() + self.learner_timeout
         absent_since: float | None = None
         while not ready():
+            self._check_signal()
             check_stop()
             now = time.monotonic()
             if now >= deadline:
@@ -342,6 +351,7 @@ class TrialManagerNode(LifecycleNode):
         measured: list[np.ndarray] = []
 
         def check() -> None:
+            self._check_signal()
             if not self._active:
                 raise TrialAborted("the trial manager left the active state")
             check_stop()
@@ -414,6 +424,7 @@ class TrialManagerNode(LifecycleNode):
                 tick = start + (n + 1) * self.sample_time
                 while (now := time.monotonic()) < tick:  # wake at the tick, not a poll period later
                     self.executor_.spin_once(timeout_sec=tick - now)
+                self._check_signal()
                 if len(self._received_states) > last_count:
                     last_count, last_time = len(self._received_states), now
                 elif now - last_time > self._robot_timeout:
@@ -436,18 +447,20 @@ def main(args: list[str] | None = None) -> None:
     """Run the node and exit with its code (see the module docstring).
 
     rclpy's own signal handlers are off: they would shut the context down before zero torque
-    and the aborted trial result could be sent. SIGINT and SIGTERM raise ``KeyboardInterrupt``.
+    and the aborted trial result could be sent. SIGINT and SIGTERM raise ``KeyboardInterrupt``
+    at the node's next wait (:class:`aimole_ros.node_main.StopRequest`).
     """
     rclpy.init(args=node_arguments(NODE_NAME, __doc__, args, PARAMETERS),
                signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
+    stop = StopRequest()
     code = EXIT_ABORTED
     node = None
     try:
-        node = TrialManagerNode()
+        node = TrialManagerNode(stop.check)
         if node.serving:
             code = EXIT_DONE
             while not node.finalized:
+                stop.check()
                 node.executor_.spin_once(timeout_sec=0.1)
                 if node.motions is not None:
                     node.motions.run_pending()
@@ -463,6 +476,7 @@ def main(args: list[str] | None = None) -> None:
             code = EXIT_DONE if node.serving and not cut else EXIT_ABORTED
             node.get_logger().warning("interrupted: zero torque commanded")
     finally:
+        stop.requested = False  # the stop is being carried out: let the last messages go out
         if node is not None:
             if not node.finalized:
                 node.trigger_shutdown()  # commands zero torque if active
