@@ -52,8 +52,13 @@ def _processes_mentioning(text: str) -> list[str]:
 def test_help_lists_the_subcommands_and_options():
     top = _aimole("--help", timeout=60)
     assert top.returncode == 0 and "experiment" in top.stdout and "replay" in top.stdout
+    assert "serve" in top.stdout
+    serve = _aimole("serve", "--help", timeout=60)
+    for option in ("--no-sim", "--timing", "--mode", "--seed", "--output", "--params-file"):
+        assert option in serve.stdout
     experiment = _aimole("experiment", "--help", timeout=60)
-    for option in ("--references", "--trials", "--duration", "--mode", "--timing", "--seed", "--output"):
+    for option in ("--references", "--trials", "--duration", "--mode", "--timing", "--seed", "--output",
+                   "--target-tip-rms"):
         assert option in experiment.stdout
 
 

@@ -65,11 +65,6 @@ def node_arguments(prog: str, description: str, args: Sequence[str] | None,
     return argv
 
 
-def raise_keyboard_interrupt(signum: int, frame: object) -> None:
-    """Signal handler (SIGTERM) that stops like Ctrl-C, so the cleanup of ``main`` runs."""
-    raise KeyboardInterrupt
-
-
 class StopRequest:
     """SIGINT and SIGTERM noted as a request, raised as ``KeyboardInterrupt`` where it is safe.
 
