@@ -52,8 +52,13 @@ def _processes_mentioning(text: str) -> list[str]:
 def test_help_lists_the_subcommands_and_options():
     top = _aimole("--help", timeout=60)
     assert top.returncode == 0 and "experiment" in top.stdout and "replay" in top.stdout
+    assert "serve" in top.stdout
+    serve = _aimole("serve", "--help", timeout=60)
+    for option in ("--no-sim", "--timing", "--mode", "--seed", "--output", "--params-file"):
+        assert option in serve.stdout
     experiment = _aimole("experiment", "--help", timeout=60)
-    for option in ("--references", "--trials", "--duration", "--mode", "--timing", "--seed", "--output"):
+    for option in ("--references", "--trials", "--duration", "--mode", "--timing", "--seed", "--output",
+                   "--target-tip-rms"):
         assert option in experiment.stdout
 
 
@@ -96,19 +101,35 @@ def test_short_experiment_learns_and_writes_the_run_folder(tmp_path):
 
 
 def test_a_failing_node_fails_the_experiment_and_stops_the_others(tmp_path):
-    # the command line accepts only known motions; a parameter file can still name another,
-    # and then the trial manager fails at start
+    # the command line checks its own arguments; a parameter file can still hold a value a node
+    # refuses, and then that node fails at start
     config = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
     parameters = yaml.safe_load(config.read_text())
-    parameters["trial_manager"]["ros__parameters"]["references"] = ["no_such_motion"]
+    parameters["trial_manager"]["ros__parameters"]["robot_timeout"] = -1.0
     parameter_file = tmp_path / "params.yaml"
     parameter_file.write_text(yaml.safe_dump(parameters))
     run_dir = tmp_path / "run"
     completed = _aimole("experiment", "--params-file", str(parameter_file), "--trials", "1",
                         "--output", str(run_dir), timeout=120)
     assert completed.returncode != 0
-    assert "trial_manager failed" in completed.stdout and "unknown references" in completed.stdout
+    assert "trial_manager failed" in completed.stdout and "robot_timeout" in completed.stdout
     assert not _processes_mentioning(str(run_dir)), "a node outlived the experiment"
+
+
+def test_safety_limits_that_refuse_the_motions_stop_the_experiment_before_any_node(tmp_path):
+    # the motions are checked with the trial manager's limits before anything starts
+    config = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
+    parameters = yaml.safe_load(config.read_text())
+    parameters["trial_manager"]["ros__parameters"]["tracking_error_margin"] = -1.0
+    parameter_file = tmp_path / "params.yaml"
+    parameter_file.write_text(yaml.safe_dump(parameters))
+    run_dir = tmp_path / "run"
+    completed = _aimole("experiment", "--params-file", str(parameter_file), "--trials", "1",
+                        "--output", str(run_dir), timeout=120)
+    assert completed.returncode != 0
+    assert completed.stderr.strip().splitlines() == [
+        "aimole experiment: tracking_error_margin must be positive, got -1.0"]
+    assert not run_dir.exists()
 
 
 @pytest.mark.parametrize("arguments, message", [

@@ -17,7 +17,8 @@ from pathlib import Path
 from scara_task import JOINT_NAMES, REFERENCE_NAMES, ReferenceFileError
 
 from aimole_ros import motion_files
-from aimole_ros.experiment import NODES, ExperimentSettings, default_parameter_file, run_experiment
+from aimole_ros.experiment import run_experiment
+from aimole_ros.rig import NODES, ExperimentSettings, default_parameter_file
 from aimole_ros.learned import LEARNED_DIR, read_learned_input
 
 #: The node that stands in for the learner: (name, module).
@@ -75,7 +76,8 @@ def execution_settings(run_dir: Path, motion: str, repeat: int, parameter_file: 
     nodes = tuple(LEARNED_INPUT_NODE if name == "learner" else (name, module)
                   for name, module in NODES if with_simulator or name != "scara_sim")
     settings = ExperimentSettings([entry], trials=repeat, duration=duration, nodes=nodes,
-                                  parameter_file=parameter_file, sample_time=learned.sample_time)
+                                  parameter_file=parameter_file, sample_time=learned.sample_time,
+                                  serve=False)
     parameters = {"input_file": str(path.resolve()), "trials_per_reference": str(repeat)}
     lengths = motion_files.node_parameters(parameter_file, "learner").get("link_lengths")
     if lengths:

@@ -181,7 +181,8 @@ def resume_settings(settings, run_dir: str | os.PathLike[str]) -> ResumePlan:
     ----------
     settings : aimole_ros.experiment.ExperimentSettings
         Settings with the trial budget and the parameter file; its motions, length, sample
-        time, learner mode and seed, and the nodes' resume parameters are set here.
+        time, learner mode and seed, and the nodes' resume parameters are set here (the trial
+        manager runs the motions itself, ``serve`` off).
     run_dir : str or os.PathLike
         The run folder to continue.
 
@@ -194,6 +195,7 @@ def resume_settings(settings, run_dir: str | os.PathLike[str]) -> ResumePlan:
     settings.references = list(plan.entries)
     settings.duration, settings.sample_time = plan.duration, plan.sample_time
     settings.mode, settings.seed = plan.config.mode or "", plan.config.seed
+    settings.serve = False  # the trial manager runs the motions from their first trials itself
     settings.extra_parameters = {
         "learner": {"resume_bag": str(plan.bag)},
         "trial_manager": {"first_trials": "[" + ",".join(map(str, plan.first_trials)) + "]"}}

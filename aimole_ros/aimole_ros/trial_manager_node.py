@@ -1,14 +1,21 @@
-"""ROS 2 node ``trial_manager``: runs the experiment as a sequence of trials on the arm.
+"""ROS 2 managed (lifecycle) node ``trial_manager``: learns motions as trials on the arm.
 
-For every reference (parameter ``references``: built-in motion names or paths of CSV motion
-files, :func:`aimole_ros.trial_plan.experiment_references`) it publishes the reference on
-``/aimole/reference`` and runs its trials ``first_trials[i] .. trials_per_reference - 1`` (from 0
-unless a resumed run says otherwise). One trial:
+It commands nothing unless **active** (its command publisher is a lifecycle publisher);
+deactivating it, or shutting it down while active, commands zero torque first, and a running
+trial then ends as aborted. With ``serve:=true`` (``aimole serve``) it starts unconfigured, a
+lifecycle manager (``aimole serve``, ``ros2 lifecycle set``) configures and activates it, and it
+serves the action ``/aimole/learn_motion`` (:mod:`aimole_ros.motion_server`) until Ctrl-C;
+otherwise it configures and activates itself, learns every motion of ``references`` (built-in
+motion names or paths of CSV motion files, :func:`aimole_ros.trial_plan.experiment_references`)
+for its trials ``first_trials[i] .. trials_per_reference - 1`` (from 0 unless a resumed run says
+otherwise) and exits.
 
-1. wait for the learner's ``/aimole/input_trajectory`` for this reference and trial index;
+Learning one motion: publish it on ``/aimole/reference`` (the learner starts afresh on it), then
+for every trial:
+
+1. wait for the learner's ``/aimole/input_trajectory`` for this motion and trial index;
 2. reset the arm through the ``std_srvs/Trigger`` service ``reset_service`` (``/scara/reset`` in
-   the simulator; on a real arm the same service is offered by a homing routine that drives the
-   arm to its home pose and waits until it is at rest);
+   the simulator; on a real arm a homing routine that drives the arm home and waits for rest);
 3. stream one torque per sample on ``/effort_controller/commands`` (ros2_control
    ``forward_command_controller``, joint order ``joint_names``): the input's feedforward, or,
    when the input carries a feedback law, the law applied to the joint state just received,
@@ -16,36 +23,36 @@ unless a resumed run says otherwise). One trial:
    the joint state that answers each command (simulator); ``timing: realtime`` sends at the
    sample rate and samples the latest joint state at every tick (hardware);
 4. collect ``/joint_states`` by joint name into the state ``[positions, velocities]``;
-5. publish ``/aimole/trial_result``.
+5. publish ``/aimole/trial_result`` (a goal then waits for the learner's ``/aimole/progress``).
 
 Safety (:mod:`aimole_ros.safety`): an input above the torque limits, a feedback law with
-non-finite or implausibly large gains (refused before the trial), a joint outside its range,
-a tracking error above the reference's excursion plus ``tracking_error_margin``, a non-finite state, a robot silent for
-``robot_timeout`` or a learner silent for ``learner_timeout`` (or gone from the graph) ends the
-trial: zero torque is commanded, the reason is logged and sent as ``TrialResult.abort_reason``
-(what was applied and measured is kept, later samples are padded as that reason says), and the
-experiment stops with exit code 1 so that an operator looks at the rig before it moves again.
+non-finite or implausibly large gains (refused before the trial), a joint outside its range, a
+tracking error above the reference's excursion plus ``tracking_error_margin``, a non-finite
+state, a robot silent for ``robot_timeout`` or a learner silent for ``learner_timeout`` (or gone
+from the graph) ends the trial: zero torque is commanded, the reason is logged and sent as
+``TrialResult.abort_reason`` (what was applied and measured is kept, later samples are padded as
+that reason says), and the motion stops (its goal is aborted; without ``serve`` the node exits
+with code 1) so that an operator looks at the rig before it moves again.
 
-Before the first trial it waits until the simulator/arm, the learner and (if
-``recorder_node`` is set) the recorder are matched, because DDS discovery is not instant and a
-publisher's first messages would otherwise be lost.
+Before the first trial the simulator/arm, the learner and (if ``recorder_node`` is set) the
+recorder must be matched (DDS discovery is not instant; a publisher's first messages would be
+lost): it waits for them up to ``startup_timeout``.
 
-Exit code of :func:`main`: 0 all trials done, 1 a trial was aborted (or the node was
-interrupted), 2 the peers never appeared, 3 a parameter is invalid.
+Exit code of :func:`main`: 0 all trials done (serving: stopped by SIGINT/SIGTERM between
+trials), 1 a trial was aborted or interrupted, 2 the peers never appeared, 3 a bad parameter.
 """
 
 from __future__ import annotations
 
-import signal
 import sys
 import time
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 import rclpy
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -58,10 +65,11 @@ from aimole_ros.conversions import (InputTrajectoryData, MessageError, Reference
                                     joint_state_names, joint_state_sample, reference_to_msg,
                                     trial_result_to_msg)
 from aimole_ros.feedback_streaming import TrialTorques, feedback_refusal
-from aimole_ros.node_main import node_arguments, raise_keyboard_interrupt
+from aimole_ros.motion_server import MotionServer, TrialAborted
+from aimole_ros.node_main import StopRequest, node_arguments
 from aimole_ros.parameters import declare_parameters
-from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references, planning_arm
 from aimole_ros.safety import SafetyLimits, padded_inputs, padded_states
+from aimole_ros.trial_plan import PARAMETERS, check_input, experiment_references, planning_arm
 
 NODE_NAME = "trial_manager"
 TIMING_MODES = ("lockstep", "realtime")
@@ -76,58 +84,120 @@ EXIT_BAD_PARAMETERS = 3
 _LEARNER_GONE_GRACE_S = 2.0
 
 
-class TrialAborted(Exception):
-    """A trial ended for safety; the message is the reason."""
+class TrialManagerNode(LifecycleNode):
+    """Runs the trials of a motion on the arm and enforces the safety envelope.
 
+    Parameters
+    ----------
+    check_signal : callable
+        Raises ``KeyboardInterrupt`` once SIGINT/SIGTERM arrived
+        (:meth:`aimole_ros.node_main.StopRequest.check`); every wait of the node calls it.
+    """
 
-class TrialManagerNode(Node):
-    """Sequences the trials of an experiment and enforces the safety envelope."""
-
-    def __init__(self) -> None:
+    def __init__(self, check_signal: Callable[[], None] = lambda: None) -> None:
         super().__init__(NODE_NAME)
+        self._check_signal = check_signal
         values = declare_parameters(self, PARAMETERS)
-        self._joint_names = tuple(values["joint_names"])
-        self._state_names = tuple(joint_state_names(self._joint_names))
+        self.joint_names = tuple(values["joint_names"])
+        self._state_names = tuple(joint_state_names(self.joint_names))
         self._limits = SafetyLimits(
-            self._joint_names, np.array(values["torque_limits"]),
+            self.joint_names, np.array(values["torque_limits"]),
             np.array(values["joint_lower_limits"]), np.array(values["joint_upper_limits"]),
             float(values["tracking_error_margin"]))
         self._timing = values["timing"]
         if self._timing not in TIMING_MODES:
             raise ValueError(f"timing {self._timing!r} must be one of {TIMING_MODES}")
+        self.serving = bool(values["serve"])
         self._trials = int(values["trials_per_reference"])
-        self._sample_time = float(values["sample_time"])
-        self._references = experiment_references(
-            list(values["references"]), self._sample_time, float(values["duration"]),
-            self._joint_names, self._limits, planning_arm(values))
+        self.sample_time = float(values["sample_time"])
+        self.arm = planning_arm(values)
+        self._references = [] if self.serving else experiment_references(
+            list(values["references"]), self.sample_time, float(values["duration"]),
+            self.joint_names, self._limits, self.arm)
         self._first_trials = [int(v) for v in values["first_trials"]] or [0] * len(self._references)
         if len(self._first_trials) != len(self._references) or any(v < 0 for v in self._first_trials):
             raise ValueError(f"first_trials {self._first_trials} must be one index >= 0 per reference")
         self._robot_timeout = float(values["robot_timeout"])
-        self._learner_timeout = float(values["learner_timeout"])
-        self._startup_timeout = float(values["startup_timeout"])
+        self.learner_timeout = float(values["learner_timeout"])
+        self.startup_timeout = float(values["startup_timeout"])
         self._recorder_node = values["recorder_node"]
+        self._reset_service = values["reset_service"]
 
         self._received_states: list[np.ndarray] = []  # joint states since the last reset
-        self._inputs: dict[tuple[str, int], InputTrajectoryData] = {}
-        self._progress: set[tuple[str, int]] = set()
+        self._inputs: dict[int, InputTrajectoryData] = {}  # by trial index, of the motion
+        self.progress: dict[int, LearningProgress] = {}  # by trial index, of the motion
+        self._reference: Reference | None = None  # the motion being learned
+        self._motion_trials = 0
+        self._first_index = 0  # the motion's first trial (a resumed run starts later)
+        self._awaiting_first = True
         self._bounds: np.ndarray | None = None  # tracking-error bounds of the running trial
+        self._active = False
+        self.finalized = False  # shut down through the lifecycle
+        self.motions: MotionServer | None = None
+        self.executor_ = SingleThreadedExecutor()
+        self.executor_.add_node(self)
 
-        self._command_pub = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Create the publishers, subscriptions, the reset client and (serving) the action."""
+        self._command_pub = self.create_lifecycle_publisher(Float64MultiArray, topics.EFFORT_COMMANDS,
+                                                            topics.STREAM_QOS)
         self._reference_pub = self.create_publisher(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
         self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
         self._state_sub = self.create_subscription(JointState, topics.JOINT_STATES,
                                                    self._on_joint_state, topics.STREAM_QOS)
         self._input_sub = self.create_subscription(InputTrajectory, topics.INPUT_TRAJECTORY,
                                                    self._on_input, topics.LATCHED_QOS)
-        self.create_subscription(LearningProgress, topics.PROGRESS, self._on_progress, topics.PROGRESS_QOS)
-        self._reset_client = self.create_client(Trigger, values["reset_service"])
-        self._executor = SingleThreadedExecutor()
-        self._executor.add_node(self)
+        self._progress_sub = self.create_subscription(LearningProgress, topics.PROGRESS,
+                                                      self._on_progress, topics.PROGRESS_QOS)
+        self._reset_client = self.create_client(Trigger, self._reset_service)
+        if self.serving:
+            self.motions = MotionServer(self)
+        self.get_logger().info("configured")
+        return super().on_configure(state)
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Enable the command publisher: from now on trials may run."""
+        result = super().on_activate(state)
+        self._active = True
+        self.get_logger().info("active: torques may be commanded")
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Command zero torque, then disable the command publisher (a running trial aborts)."""
+        self.command_zero()
+        self._active = False
+        self.get_logger().info("inactive: zero torque commanded, no further commands")
+        return super().on_deactivate(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Command zero torque if active, then stop commanding (serving: the node exits)."""
+        if self._active:
+            self.command_zero()
+            self._active = False
+        self.finalized = True
+        return super().on_shutdown(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Remove what :meth:`on_configure` created."""
+        if self.motions is not None:
+            self.motions.destroy()
+            self.motions = None
+        self.destroy_lifecycle_publisher(self._command_pub)
+        for publisher in (self._reference_pub, self._result_pub):
+            self.destroy_publisher(publisher)
+        for subscription in (self._state_sub, self._input_sub, self._progress_sub):
+            self.destroy_subscription(subscription)
+        self.destroy_client(self._reset_client)
+        return super().on_cleanup(state)
+
+    @property
+    def active(self) -> bool:
+        """True in the lifecycle state ``active`` (torques may be commanded)."""
+        return self._active
 
     def _on_joint_state(self, msg: JointState) -> None:
         try:
-            state = joint_state_sample(msg, self._joint_names)
+            state = joint_state_sample(msg, self.joint_names)
         except MessageError as error:
             self.get_logger().error(f"rejected joint state: {error}")
             return
@@ -136,36 +206,42 @@ class TrialManagerNode(Node):
 
     def _on_input(self, msg: InputTrajectory) -> None:
         try:
-            data = input_trajectory_from_msg(msg, self._joint_names, self._state_names)
-            check_input(data, self._references, self._trials)
+            data = input_trajectory_from_msg(msg, self.joint_names, self._state_names)
+            check_input(data, self._reference, self._motion_trials)
         except MessageError as error:
             self.get_logger().error(f"rejected input trajectory: {error}")
             return
-        self._inputs[(data.reference_name, data.trial_index)] = data
+        if self._awaiting_first and data.trial_index != self._first_index:
+            return  # another index before this motion's first input: left from the previous goal
+        self._awaiting_first = False
+        self._inputs[data.trial_index] = data
 
     def _on_progress(self, msg: LearningProgress) -> None:
-        self._progress.add((msg.reference_name, int(msg.trial_index)))
+        if self._reference is not None and msg.reference_name == self._reference.name:
+            self.progress[int(msg.trial_index)] = msg
 
-    def _spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
+    def spin_until(self, done: Callable[[], bool], timeout: float) -> bool:
         """Process callbacks until ``done()`` or ``timeout`` seconds; return ``done()``."""
         deadline = time.monotonic() + timeout
         while not done():
+            self._check_signal()
             remaining = deadline - time.monotonic()
             if remaining <= 0.0:
                 return False
-            self._executor.spin_once(timeout_sec=min(remaining, 0.05))
+            self.executor_.spin_once(timeout_sec=min(remaining, 0.05))
         return True
 
     def spin_for(self, seconds: float) -> None:
         """Process callbacks for ``seconds``."""
-        self._spin_until(lambda: False, seconds)
+        self.spin_until(lambda: False, seconds)
 
     def command_zero(self) -> None:
-        """Command zero torque on every joint."""
-        self._command_pub.publish(effort_command_msg(np.zeros(len(self._joint_names))))
+        """Command zero torque on every joint (only while active: else nothing is sent)."""
+        if self._active:
+            self._command_pub.publish(effort_command_msg(np.zeros(len(self.joint_names))))
 
-    def _wait_for_peers(self) -> str | None:
-        """Wait until arm, learner and recorder are matched; return what is missing, or None."""
+    def missing_peer(self) -> str | None:
+        """What of arm, learner and recorder is not matched now, or None."""
         checks: dict[str, Callable[[], bool]] = {
             "reset service": self._reset_client.service_is_ready,
             "joint state publisher": lambda: self._state_sub.get_publisher_count() > 0,
@@ -176,11 +252,7 @@ class TrialManagerNode(Node):
         }
         if self._recorder_node:
             checks[f"recorder node {self._recorder_node!r}"] = self._recorder_subscribed
-        deadline = time.monotonic() + self._startup_timeout
-        for what, check in checks.items():
-            if not self._spin_until(check, max(0.0, deadline - time.monotonic())):
-                return what
-        return None
+        return next((what for what, check in checks.items() if not check()), None)
 
     def _recorder_subscribed(self) -> bool:
         """True once the recorder node subscribes to every topic of the experiment."""
@@ -191,126 +263,180 @@ class TrialManagerNode(Node):
         return True
 
     def run(self) -> int:
-        """Run every trial of every reference; return the exit code (``EXIT_*``)."""
-        missing = self._wait_for_peers()
-        if missing is not None:
-            self.get_logger().error(f"no {missing} after {self._startup_timeout} s: not starting")
+        """Without ``serve``: learn every reference for its trials; return the exit code."""
+        self.trigger_configure()
+        self.trigger_activate()
+        if not self.spin_until(lambda: self.missing_peer() is None, self.startup_timeout):
+            self.get_logger().error(f"no {self.missing_peer()} after {self.startup_timeout} s: "
+                                    "not starting")
             return EXIT_NO_PEERS
         self.get_logger().info(f"starting {self._trials} trials x "
                                f"{[ref.name for ref in self._references]} ({self._timing})")
         for reference, first in zip(self._references, self._first_trials):
-            self._reference_pub.publish(reference_to_msg(reference, self.get_clock().now().to_msg()))
-            for trial_index in range(first, self._trials):
+            for trial_index in self.learn(reference, self._trials, first):
                 try:
-                    self._run_trial(reference, trial_index)
+                    self.run_trial(trial_index, lambda: None)
                 except TrialAborted as abort:
                     self.get_logger().error(f"{reference.name} trial {trial_index} ABORTED: "
                                             f"{abort}; zero torque commanded, experiment stopped")
                     return EXIT_ABORTED
-            # The learner reports the last trial too; waiting for it lets the recorder get it.
-            if not self._spin_until(
-                lambda: (reference.name, self._trials - 1) in self._progress, self._learner_timeout
-            ):
-                self.get_logger().warning(f"no learner progress for the last trial of {reference.name}")
+            try:  # the learner reports the last trial too; waiting for it lets the recorder get it
+                self.wait_for_progress(self._trials - 1)
+            except TrialAborted as silent:
+                self.get_logger().warning(f"{reference.name}: {silent}")
         self.get_logger().info("all trials done")
         return EXIT_DONE
 
-    def _wait_for_input(self, reference: Reference, trial_index: int) -> InputTrajectoryData:
-        """The learner's input for this trial; :class:`TrialAborted` if it is silent or gone."""
-        key = (reference.name, trial_index)
-        deadline = time.monotonic() + self._learner_timeout
+    def learn(self, reference: Reference, trials: int, first: int = 0) -> range:
+        """Start learning ``reference`` (published for the learner); return its trial indices,
+        ``first .. trials - 1``."""
+        self._reference, self._motion_trials, self._first_index = reference, trials, first
+        self._inputs.clear()
+        self._awaiting_first = True
+        self.progress.clear()
+        self._reference_pub.publish(reference_to_msg(reference, self.get_clock().now().to_msg()))
+        return range(first, trials)
+
+    def wait_for_progress(self, trial_index: int, check_stop: Callable[[], None] = lambda: None
+                          ) -> LearningProgress:
+        """The learner's report on a trial; :class:`TrialAborted` if it is silent or gone."""
+        self._wait_for_learner(lambda: trial_index in self.progress, f"progress on trial {trial_index}",
+                               check_stop)
+        return self.progress[trial_index]
+
+    def _wait_for_learner(self, ready: Callable[[], bool], what: str, check_stop: Callable[[], None]) -> None:
+        """Spin until ``ready()``; :class:`TrialAborted` if the learner is silent or gone."""
+        deadline = time.monotonic() + self.learner_timeout
         absent_since: float | None = None
-        while key not in self._inputs:
+        while not ready():
+            self._check_signal()
+            check_stop()
             now = time.monotonic()
             if now >= deadline:
-                raise TrialAborted(f"learner silent: no input for this trial within {self._learner_timeout} s")
+                raise TrialAborted(f"learner silent: no {what} within {self.learner_timeout} s")
             if self._input_sub.get_publisher_count() == 0:
                 absent_since = absent_since or now
                 if now - absent_since > _LEARNER_GONE_GRACE_S:
                     raise TrialAborted(f"learner gone: no publisher on {topics.INPUT_TRAJECTORY}")
             else:
                 absent_since = None
-            self._executor.spin_once(timeout_sec=0.05)
-        return self._inputs.pop(key)
+            self.executor_.spin_once(timeout_sec=0.05)
 
     def _reset_arm(self) -> np.ndarray:
         """Reset (home) the arm and return its initial state."""
         self._received_states.clear()
         future = self._reset_client.call_async(Trigger.Request())
-        if not self._spin_until(future.done, self._robot_timeout) or future.result() is None:
+        if not self.spin_until(future.done, self._robot_timeout) or future.result() is None:
             raise TrialAborted(f"robot silent: reset service gave no answer within {self._robot_timeout} s")
         if not future.result().success:
             raise TrialAborted(f"reset refused: {future.result().message}")
         # The reset's joint state may overtake or trail the service answer: take the newest one
         # after a short settle (in lockstep nothing else arrives until the first command).
-        if not self._spin_until(lambda: len(self._received_states) > 0, self._robot_timeout):
+        if not self.spin_until(lambda: len(self._received_states) > 0, self._robot_timeout):
             raise TrialAborted(f"robot silent: no joint state within {self._robot_timeout} s of the reset")
-        self.spin_for(max(0.02, 2.0 * self._sample_time))
+        self.spin_for(max(0.02, 2.0 * self.sample_time))
         return self._received_states[-1]
 
-    def _run_trial(self, reference: Reference, trial_index: int) -> None:
-        """Run one trial and publish its result.
+    def run_trial(self, trial_index: int, check_stop: Callable[[], None]) -> InputTrajectoryData:
+        """Run one trial of the motion being learned, publish its result, return its input.
+
+        Parameters
+        ----------
+        trial_index : int
+            Its index within the motion.
+        check_stop : callable
+            Called before every sample; raises :class:`TrialAborted` to end the trial (a
+            cancelled goal). Leaving the active state ends it too.
 
         Raises
         ------
         TrialAborted
-            After a safety abort (zero torque commanded, aborted result published).
+            After an abort (zero torque commanded, aborted result published).
         KeyboardInterrupt
             After SIGINT/SIGTERM, likewise handled first.
         """
-        count = reference.num_samples
+        reference = self._reference
         applied: list[np.ndarray] = []
         measured: list[np.ndarray] = []
+
+        def check() -> None:
+            self._check_signal()
+            if not self._active:
+                raise TrialAborted("the trial manager left the active state")
+            check_stop()
+
         try:
-            data = self._wait_for_input(reference, trial_index)
-            reason = (self._limits.check_inputs(data.inputs)
-                      or feedback_refusal(data.feedback, self._limits, self._sample_time))
+            self._wait_for_learner(lambda: trial_index in self._inputs, "input for this trial", check)
+            received = self._inputs.pop(trial_index)
+            reason = (self._limits.check_inputs(received.inputs)
+                      or feedback_refusal(received.feedback, self._limits, self.sample_time))
             if reason is not None:
                 raise TrialAborted(reason)
-            torques = TrialTorques.of(data, self._limits.torque_limits)
+            torques = TrialTorques.of(received, self._limits.torque_limits)
             initial = self._reset_arm()
             measured.append(initial)
             self._raise_if_unsafe(0, initial)
-            self._bounds = self._limits.tracking_bounds(reference.positions, initial[: len(self._joint_names)])
-            self._stream(reference, torques, applied, measured)
+            self._bounds = self._limits.tracking_bounds(reference.positions, initial[: len(self.joint_names)])
+            self._stream(reference, torques, applied, measured, check)
         except (TrialAborted, KeyboardInterrupt) as abort:
-            self.command_zero()
-            cause = "interrupted (SIGINT/SIGTERM)" if isinstance(abort, KeyboardInterrupt) else str(abort)
-            reason = (f"{cause}; applied {len(applied)} of {count} input samples and measured "
-                      f"{len(measured)} of {count + 1} states, the rest padded with zero torque "
-                      "and the last finite state")
-            self._publish_result(reference, trial_index, applied, measured, reason)
+            reason = self.abort_trial(trial_index, abort, applied, measured)
             if isinstance(abort, KeyboardInterrupt):
                 raise
             raise TrialAborted(reason) from None
         if self._timing == "realtime":
             self.command_zero()  # the controller holds the last command: stop pushing
         self._publish_result(reference, trial_index, applied, measured, "")
+        return received
+
+    def abort_trial(self, trial_index: int, abort: BaseException, applied: Sequence = (),
+                    measured: Sequence = ()) -> str:
+        """Command zero torque and publish the trial as aborted; return the reason given.
+
+        Parameters
+        ----------
+        trial_index : int
+            The trial ended (or, with nothing applied, the trial about to begin).
+        abort : TrialAborted or KeyboardInterrupt
+            What ended it.
+        applied, measured : sequence of ndarray
+            Input samples applied and states measured before the end.
+        """
+        self.command_zero()
+        count = self._reference.num_samples
+        cause = "interrupted (SIGINT/SIGTERM)" if isinstance(abort, KeyboardInterrupt) else str(abort)
+        reason = (f"{cause}; applied {len(applied)} of {count} input samples and measured "
+                  f"{len(measured)} of {count + 1} states, the rest padded with zero torque "
+                  "and the last finite state")
+        self._publish_result(self._reference, trial_index, list(applied), list(measured), reason)
+        return reason
 
     def _raise_if_unsafe(self, sample: int, state: np.ndarray, target: np.ndarray | None = None) -> None:
         reason = self._limits.check_state(sample, state, target, self._bounds)
         if reason is not None:
             raise TrialAborted(reason)
 
-    def _stream(self, reference: Reference, torques: TrialTorques, applied: list, measured: list) -> None:
+    def _stream(self, reference: Reference, torques: TrialTorques, applied: list, measured: list,
+                check: Callable[[], None]) -> None:
         """Lockstep: wait for the state answering each command; realtime: sample at each tick.
         Each torque is the feedforward, or the feedback law at the state just measured."""
         start = time.monotonic()
         last_count, last_time = len(self._received_states), start
         for n in range(torques.num_samples):
+            check()
             torque = torques.at(n, measured[-1])
             before = len(self._received_states)
             self._command_pub.publish(effort_command_msg(torque))
             applied.append(torque)
             silent = f"robot silent: no joint state for {self._robot_timeout} s at sample {n + 1}"
             if self._timing == "lockstep":
-                if not self._spin_until(lambda: len(self._received_states) > before, self._robot_timeout):
+                if not self.spin_until(lambda: len(self._received_states) > before, self._robot_timeout):
                     raise TrialAborted(silent)
                 state = self._received_states[before]
             else:
-                tick = start + (n + 1) * self._sample_time
+                tick = start + (n + 1) * self.sample_time
                 while (now := time.monotonic()) < tick:  # wake at the tick, not a poll period later
-                    self._executor.spin_once(timeout_sec=tick - now)
+                    self.executor_.spin_once(timeout_sec=tick - now)
+                self._check_signal()
                 if len(self._received_states) > last_count:
                     last_count, last_time = len(self._received_states), now
                 elif now - last_time > self._robot_timeout:
@@ -321,37 +447,51 @@ class TrialManagerNode(Node):
 
     def _publish_result(self, reference: Reference, trial_index: int, applied: list, measured: list, reason: str) -> None:
         # A completed trial is complete and finite: padding changes only an aborted one.
-        inputs = padded_inputs(applied, reference.num_samples, len(self._joint_names))
+        inputs = padded_inputs(applied, reference.num_samples, len(self.joint_names))
         states = padded_states(measured, reference.num_samples, len(self._state_names))
-        trial = TrialData(trial_index, reference.name, reference.sample_time, self._joint_names,
+        trial = TrialData(trial_index, reference.name, reference.sample_time, self.joint_names,
                           inputs, self._state_names, states, aborted=bool(reason),
                           abort_reason=reason)
         self._result_pub.publish(trial_result_to_msg(trial, self.get_clock().now().to_msg()))
 
 
 def main(args: list[str] | None = None) -> None:
-    """Run the experiment and exit with its code (see the module docstring).
+    """Run the node and exit with its code (see the module docstring).
 
     rclpy's own signal handlers are off: they would shut the context down before zero torque
-    and the aborted trial result could be sent. SIGINT and SIGTERM raise ``KeyboardInterrupt``.
+    and the aborted trial result could be sent. SIGINT and SIGTERM raise ``KeyboardInterrupt``
+    at the node's next wait (:class:`aimole_ros.node_main.StopRequest`).
     """
     rclpy.init(args=node_arguments(NODE_NAME, __doc__, args, PARAMETERS),
                signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, raise_keyboard_interrupt)
+    stop = StopRequest()
     code = EXIT_ABORTED
     node = None
     try:
-        node = TrialManagerNode()
-        code = node.run()
+        node = TrialManagerNode(stop.check)
+        if node.serving:
+            code = EXIT_DONE
+            while not node.finalized:
+                stop.check()
+                node.executor_.spin_once(timeout_sec=0.1)
+                if node.motions is not None:
+                    node.motions.run_pending()
+        else:
+            code = node.run()
     except ValueError as error:
         print(f"trial_manager: invalid parameter: {error}", file=sys.stderr)
         code = EXIT_BAD_PARAMETERS
     except KeyboardInterrupt:
         if node is not None:
-            node.get_logger().warning("interrupted: trial aborted, zero torque commanded")
+            # serving, Ctrl-C is the way to stop; a trial it cut is reported like any abort
+            cut = node.motions is not None and node.motions.interrupted
+            code = EXIT_DONE if node.serving and not cut else EXIT_ABORTED
+            node.get_logger().warning("interrupted: zero torque commanded")
     finally:
+        stop.requested = False  # the stop is being carried out: let the last messages go out
         if node is not None:
-            node.command_zero()
+            if not node.finalized:
+                node.trigger_shutdown()  # commands zero torque if active
             node.spin_for(0.2)  # let the zero command and the last result go out
             node.destroy_node()
         rclpy.try_shutdown()
