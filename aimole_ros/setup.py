@@ -27,6 +27,7 @@ setup(
         "trial_manager = aimole_ros.trial_manager_node:main",
         "recorder = aimole_ros.recorder_node:main",
         "watchdog = aimole_ros.watchdog_node:main",
+        "learned_input = aimole_ros.learned_input_node:main",
         "aimole = aimole_ros.cli:main",
     ]},
 )

@@ -305,12 +305,13 @@ def test_a_stalled_learner_recovers_or_the_trial_manager_fails_fast(tmp_path, st
         results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
         inputs = probe.record(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_READER_QOS)
         nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
-        nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="realtime")
         learner = nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
         nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
-                         references=["workspace_sweep"], trials_per_reference=3, duration=0.5,
-                         recorder_node="recorder")
-        # stopped once trial 0 runs: its input has surely reached the trial manager
+                         references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
+                         timing="realtime", recorder_node="recorder")
+        # stopped once trial 0 runs (2 s in realtime: the probe hears it in time, and the
+        # learner cannot have the next input ready before trial 0's result)
         assert probe.spin_until(lambda: commands.received, 60.0), nodes.log("trial_manager")
         learner.send_signal(signal.SIGSTOP)
         try:
@@ -336,13 +337,13 @@ def test_a_stalled_learner_recovers_or_the_trial_manager_fails_fast(tmp_path, st
     else:
         assert code == 1, log
         assert "ABORTED: learner gone" in log and "zero torque commanded" in log
-        assert recorded[0].trial_index == 0 and not recorded[0].aborted
-        assert recorded[-1].aborted and "learner gone" in recorded[-1].abort_reason
+        assert [(r.trial_index, r.aborted) for r in recorded] == [(0, False), (1, True)]
+        assert "learner gone" in recorded[-1].abort_reason
         row = ("trial manager: the learner's publisher left the graph (DDS participant lease)",
                f"trial aborted (learner gone) {ended:.0f} s into the stall; exit 1",
                "bag opens; trial 0 and the aborted trial 1")
     fault_log.record(
-        f"05_learner_stalled_{stall_s:.0f}s", f"learner frozen (SIGSTOP) for {stall_s:.0f} s",
+        f"05_learner_stalled_{stall_s:.0f}s", f"learner frozen (SIGSTOP) for {stall_s:.0f} s during trial 0 (realtime)",
         row[0], row[1], None, row[2])
 
 

@@ -1,4 +1,5 @@
-"""A Ctrl-C is never lost: it is recorded as a flag, wherever the main thread is."""
+"""A Ctrl-C is never lost: :class:`aimole_ros.node_main.StopRequest` records it as a flag,
+wherever the main thread is, and the waiting loops raise it where it is safe."""
 
 from __future__ import annotations
 
@@ -6,7 +7,9 @@ import gc
 import os
 import signal
 
-from aimole_ros.interrupts import Interrupts
+import pytest
+
+from aimole_ros.node_main import StopRequest
 
 
 class _SignalsWhenCollected:
@@ -21,18 +24,27 @@ def test_an_interrupt_inside_a_finaliser_is_recorded():
     # With Python's default handler the KeyboardInterrupt raised inside __del__ is printed as
     # "Exception ignored" and lost; that is how `aimole experiment` could exit 0 after Ctrl-C.
     previous = signal.getsignal(signal.SIGINT)
-    with Interrupts() as interrupts:
-        assert not interrupts
+    stop = StopRequest()
+    try:
+        assert not stop.requested
         _SignalsWhenCollected()
         gc.collect()
-        assert interrupts and interrupts.received == signal.SIGINT
+        assert stop.requested
+        with pytest.raises(KeyboardInterrupt):
+            stop.check()
+    finally:
+        stop.restore()
     assert signal.getsignal(signal.SIGINT) is previous  # handlers restored
 
 
-def test_sigterm_counts_as_an_interrupt_and_the_first_signal_is_kept():
-    with Interrupts() as interrupts:
+def test_sigterm_counts_as_an_interrupt():
+    stop = StopRequest()
+    try:
+        stop.check()  # nothing requested: returns
         os.kill(os.getpid(), signal.SIGTERM)
         sum(range(1000))
-        os.kill(os.getpid(), signal.SIGINT)
-        sum(range(1000))
-        assert interrupts.received == signal.SIGTERM
+        assert stop.requested
+        with pytest.raises(KeyboardInterrupt):
+            stop.check()
+    finally:
+        stop.restore()

@@ -99,7 +99,7 @@ def test_learner_node_answers_like_aimole_offline(tmp_path):
         config = learner_config_from_msg(configs[-1])
         assert config.seed == 3 and config.input_limits == (tuple(-LIMITS), tuple(LIMITS))
 
-        # The same reference again changes nothing; a new name starts a fresh learner.
+        # The same reference message again changes nothing; a new name starts a fresh learner.
         reference_pub.publish(reference_to_msg(reference))
         probe.spin_for(1.0)
         assert len(inputs) == 2
@@ -112,11 +112,12 @@ def test_learner_node_answers_like_aimole_offline(tmp_path):
         assert nodes.processes["learner"].poll() is None
 
 
-def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", refused=None,
+def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", laws=None, refused=None,
                  **manager_parameters):
     """Sim + trial manager, the probe playing the learner; returns (exit code, probe records, log).
 
-    ``refused``: an input for trial 0 sent first, which the trial manager must ignore.
+    ``laws``: a feedback law (or None) per trial, sent with its input. ``refused``: an input for
+    trial 0 sent first, which the trial manager must ignore.
     """
     with NodeProcesses(tmp_path) as nodes, Probe("fake_learner") as probe:
         nodes.start_node("scara_sim", "sim_scara.scara_sim_node", noise_std=0.0, mode=timing)
@@ -138,8 +139,10 @@ def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", refused
             assert probe.spin_until(lambda: "ignored input trajectory" in nodes.log("trial_manager"),
                                     30.0), nodes.log("trial_manager")
         for index, inputs in enumerate(inputs_for_trials):
+            law = None if laws is None else laws[index]
             input_pub.publish(input_trajectory_to_msg(
-                InputTrajectoryData(index, reference.name, JOINTS, SAMPLE_TIME, inputs, "test", 0)
+                InputTrajectoryData(index, reference.name, JOINTS, SAMPLE_TIME, inputs, "test", 0,
+                                    law, STATES if law is not None else ())
             ))
             if not probe.spin_until(lambda: len(results) > index, 30.0):
                 break

@@ -8,11 +8,15 @@ Without any node running, the bag alone gives:
   built from the recorded reference and learner configuration, observes the recorded trial
   results in order (skipping aborted ones and ones the learner node rejects, as it does), and
   each input it proposes is compared with the recorded ``InputTrajectory`` for that trial. It
-  passes when every recorded input is reproduced within ``--tolerance`` (N m, max abs). Run it
+  passes when every recorded input is reproduced within ``--tolerance`` (N m, max abs) and,
+  for a feedback experiment, every recorded law and every trial's applied torques
+  (:mod:`aimole_ros.feedback_verify`; the learner observes what was applied). Run it
   with the learner's BLAS threading (``OPENBLAS_NUM_THREADS``): see :data:`DEFAULT_TOLERANCE`;
 - ``--publish``: every recorded message republished on its topic with its recorded QoS at the
   recorded pace (``--rate`` scales it), like ``ros2 bag play``; DDS discovery stays on the
-  loopback interface unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise.
+  loopback interface unless ``ROS_AUTOMATIC_DISCOVERY_RANGE`` says otherwise. The topics that
+  move an arm (:data:`aimole_ros.topics.COMMAND_TOPICS`: the torque commands and the input
+  trajectory) are left out, and the output says so, unless ``--include-commands`` is given.
 """
 
 from __future__ import annotations
@@ -26,9 +30,13 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from aimole_core import AIMOLE
 from rosbags.highlevel import AnyReaderError
 
+from aimole_ros import topics
 from aimole_ros.bag import Bag, message_class, qos_from_rosbags
+from aimole_ros.conversions import LearnerConfig
+from aimole_ros.feedback_verify import feedback_problems
 from aimole_ros.recorded_experiment import RecordedExperiment, ReferenceRecord
 
 #: Default verification tolerance [N m]. The re-run is the same computation on the same data
@@ -47,10 +55,72 @@ class ReferenceVerification:
     compared: int = 0
     max_deviation: float = 0.0
     problems: list[str] = field(default_factory=list)
+    laws: int = 0  # compared inputs that carried a feedback law
 
     def passed(self, tolerance: float) -> bool:
         """True if every recorded input was compared and within ``tolerance``."""
         return not self.problems and self.compared > 0 and self.max_deviation <= tolerance
+
+
+def learnable_trials(record: ReferenceRecord, until: int | None = None) -> list:
+    """The recorded trials the learner node learned from, in order.
+
+    It learns only from the trial it waits for (the next index), run to the end, with the
+    reference's samples; an aborted trial ends the run, so these are trials ``0, 1, ...``.
+
+    Parameters
+    ----------
+    record : ReferenceRecord
+        What was recorded for the reference.
+    until : int, optional
+        Only trials with a smaller index.
+
+    Returns
+    -------
+    list of TrialData
+    """
+    learned = []
+    for trial in record.trials:
+        if until is not None and trial.trial_index >= until:
+            break
+        if (trial.aborted or trial.trial_index != len(learned) or record.reference is None
+                or trial.num_samples != record.reference.num_samples):
+            continue
+        learned.append(trial)
+    return learned
+
+
+def rebuild_learner(record: ReferenceRecord, config: LearnerConfig,
+                    until: int | None = None) -> tuple[AIMOLE, dict[int, tuple[np.ndarray, str, Any]]]:
+    """A fresh ``AIMOLE`` that observes the recorded trials as the learner node did.
+
+    Parameters
+    ----------
+    record : ReferenceRecord
+        What was recorded for the reference (its reference must be recorded).
+    config : LearnerConfig
+        The learner's recorded configuration.
+    until : int, optional
+        Observe only trials with a smaller index.
+
+    Returns
+    -------
+    learner : aimole_core.AIMOLE
+        After the last observed trial; ``learner.num_trials`` is the next trial's index.
+    proposed : dict of int to (ndarray, str, FeedbackLaw or None)
+        The input, mode and feedback law it proposes for each trial index, the next one
+        included.
+    """
+    reference = record.reference
+    learner = config.learner(reference.positions, reference.sample_time)
+    proposed = {0: (learner.next_input(), learner.mode, learner.feedback_law)}
+    for trial in learnable_trials(record, until):
+        try:
+            learner.observe(np.array(trial.inputs), np.array(trial.states))
+        except ValueError:
+            break  # the learner node rejects it too; what it recorded later is not its learning
+        proposed[trial.trial_index + 1] = (learner.next_input(), learner.mode, learner.feedback_law)
+    return learner, proposed
 
 
 def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
@@ -60,26 +130,18 @@ def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
     if record.reference is None or experiment.config is None:
         result.problems.append("reference or learner configuration not recorded")
         return result
-    reference = record.reference
-    learner = experiment.config.learner(reference.positions, reference.sample_time)
-    proposed = {0: (learner.next_input(), learner.mode)}
     last_recorded = max((data.trial_index for data in record.inputs), default=0)
-    for trial in record.trials:
-        if trial.trial_index >= last_recorded:
-            break  # what it would propose next was not recorded: nothing to compare
-        # The learner node learns only from the trial it waits for, run to the end.
-        if trial.aborted or trial.trial_index != learner.num_trials:
-            continue
-        if trial.num_samples != reference.num_samples:
-            continue
-        learner.observe(np.array(trial.inputs), np.array(trial.states))
-        proposed[trial.trial_index + 1] = (learner.next_input(), learner.mode)
+    # what it would propose after the last recorded input was not recorded: nothing to compare
+    learner, proposed = rebuild_learner(record, experiment.config, until=last_recorded)
+    limits = None if learner.input_limits is None else learner.input_limits[1]
     for recorded in record.inputs:
         if recorded.trial_index not in proposed:
             result.problems.append(f"trial {recorded.trial_index}: recorded input has no "
                                    "counterpart in the re-run")
             continue
-        inputs, mode = proposed[recorded.trial_index]
+        inputs, mode, law = proposed[recorded.trial_index]
+        result.problems += [f"trial {recorded.trial_index}: {problem}" for problem in
+                            feedback_problems(recorded, law, record.trials, limits, tolerance)]
         if recorded.mode != mode:
             result.problems.append(f"trial {recorded.trial_index}: mode {recorded.mode!r} "
                                    f"recorded, {mode!r} re-run")
@@ -89,6 +151,7 @@ def verify_reference(record: ReferenceRecord, experiment: RecordedExperiment,
             continue
         deviation = float(np.max(np.abs(recorded.inputs - inputs)))
         result.compared += 1
+        result.laws += recorded.feedback is not None
         result.max_deviation = max(result.max_deviation, deviation)
         if deviation > tolerance:
             result.problems.append(f"trial {recorded.trial_index}: input differs by "
@@ -107,9 +170,14 @@ def verify_experiment(experiment: RecordedExperiment,
             for record in experiment.references.values()]
 
 
+def left_out_topics(bag: Bag, include_commands: bool) -> list[str]:
+    """The bag's topics a playback leaves out: those that move an arm, unless included."""
+    return [] if include_commands else [name for name in bag.topics if name in topics.COMMAND_TOPICS]
+
+
 def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
-                wait_for_subscribers: float = 0.0) -> int:
-    """Republish every message of ``bag`` at its recorded pace (``rate`` x); return the count.
+                wait_for_subscribers: float = 0.0, include_commands: bool = False) -> int:
+    """Republish the messages of ``bag`` at their recorded pace (``rate`` x); return the count.
 
     Parameters
     ----------
@@ -122,6 +190,9 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
     wait_for_subscribers
         If positive: first wait up to this many seconds until every topic has a subscriber
         (discovery is not instant, and a volatile message sent before it is lost).
+    include_commands
+        Also publish the topics that move an arm (:func:`left_out_topics`); without it, no
+        publisher on them is even created.
     """
     if not rate > 0.0:
         raise ValueError(f"rate must be positive, got {rate}")
@@ -134,7 +205,10 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
     node = rclpy.create_node("aimole_replay", context=context)
     try:
         publishers = {}
+        left_out = set(left_out_topics(bag, include_commands))
         for name, info in bag.topics.items():
+            if name in left_out:
+                continue
             qos = qos_from_rosbags(info.offered_qos_profiles[0]) if info.offered_qos_profiles \
                 else 10
             publishers[name] = node.create_publisher(message_class(info.msg_type), name, qos)
@@ -144,7 +218,7 @@ def publish_bag(bag: Bag, rate: float = 1.0, delay: float = 1.0,
             time.sleep(0.05)
         time.sleep(delay)
         count, start_wall, start_log = 0, None, None
-        for raw in bag.raw_messages():
+        for raw in (bag.raw_messages(list(publishers)) if publishers else ()):
             if start_wall is None:
                 start_wall, start_log = time.monotonic(), raw.log_time_ns
             due = start_wall + (raw.log_time_ns - start_log) * 1e-9 / rate
@@ -216,10 +290,12 @@ def run(arguments: argparse.Namespace) -> int:
             results = verify_experiment(experiment, arguments.tolerance)
             for result in results:
                 ok = result.passed(arguments.tolerance)
+                laws = f" ({result.laws} with a feedback law)" if result.laws else ""
                 console.print(
                     f"verify {result.name}: {'[green]PASS' if ok else '[red]FAIL'}[/] "
-                    f"{result.compared} inputs compared, max deviation "
-                    f"{result.max_deviation:.3e} N m (tolerance {arguments.tolerance:.1e})")
+                    f"{result.compared} inputs compared{laws}, max deviation "
+                    f"{result.max_deviation:.3e} N m (tolerance {arguments.tolerance:.1e})",
+                    soft_wrap=True)
                 for problem in result.problems:
                     console.print(f"  - {problem}")
                 status = status or (0 if ok else 1)
@@ -228,8 +304,13 @@ def run(arguments: argparse.Namespace) -> int:
                 status = 1
             console.print(f"verification took {time.monotonic() - started:.1f} s")
     if arguments.publish or arguments.publish_only:
+        left_out = left_out_topics(bag, arguments.include_commands)
+        if left_out:
+            console.print(f"not publishing {', '.join(left_out)}: they move an arm "
+                          "(--include-commands publishes them too)", soft_wrap=True)
         count = publish_bag(bag, rate=arguments.rate, delay=arguments.delay,
-                            wait_for_subscribers=arguments.wait_for_subscribers)
+                            wait_for_subscribers=arguments.wait_for_subscribers,
+                            include_commands=arguments.include_commands)
         console.print(f"published {count} messages at {arguments.rate:g}x")
     return status
 
@@ -252,6 +333,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         help="republish the recorded messages at their recorded pace")
     parser.add_argument("--publish-only", action="store_true",
                         help="only republish (no table, report or verification)")
+    parser.add_argument("--include-commands", action="store_true",
+                        help="with --publish: also publish the topics that move an arm "
+                             f"({', '.join(topics.COMMAND_TOPICS)}); only with no arm, or "
+                             "one that is meant to move")
     parser.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
     parser.add_argument("--delay", type=float, default=1.0,
                         help="seconds between creating the publishers and the first message")

@@ -2,7 +2,8 @@
 
 One table shared by the nodes, the recorder and the replay tool, so that a publisher and its
 subscribers (and the bag's ``offered_qos_profiles``) can never disagree: :data:`EXPERIMENT_TOPICS`
-(and the reset service ``/scara/reset``, ``std_srvs/srv/Trigger``).
+(and the reset service ``/scara/reset``, ``std_srvs/srv/Trigger``, and the action
+``/aimole/learn_motion``, ``aimole_msgs/action/LearnMotion``).
 
 The streaming topics are reliable with a deep queue because the lockstep simulator answers
 every command with exactly one joint state: a dropped sample would stall the trial.
@@ -29,6 +30,8 @@ RESET_SERVICE = "/scara/reset"
 #: :data:`RECORDER_LEASE_S` that the recorder process died; DDS drops a killed process's
 #: subscriptions from the graph only after the participant lease (20 s by default).
 RECORDER_ALIVE = "/aimole/recorder_alive"
+#: The action ``aimole_msgs/action/LearnMotion`` of the trial manager.
+LEARN_MOTION = "/aimole/learn_motion"
 
 
 def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:
@@ -58,6 +61,10 @@ RECORDER_ALIVE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                 durability=DurabilityPolicy.VOLATILE,
                                 liveliness=LivelinessPolicy.AUTOMATIC,
                                 liveliness_lease_duration=Duration(seconds=RECORDER_LEASE_S))
+
+#: Topics whose messages move an arm: the torque commands, and the input trajectory that a trial
+#: manager executes. A replay leaves them out unless asked (``aimole replay --include-commands``).
+COMMAND_TOPICS: tuple[str, ...] = (EFFORT_COMMANDS, INPUT_TRAJECTORY)
 
 #: Every topic of an experiment: name -> (type string as in a bag, QoS it is published with).
 EXPERIMENT_TOPICS: dict[str, tuple[str, QoSProfile]] = {

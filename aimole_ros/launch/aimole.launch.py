@@ -14,8 +14,13 @@ Every node reads ``config/aimole.yaml`` (or ``params_file:=...``). Arguments:
 
 The ``watchdog`` always runs: it commands zero torque if the trial manager dies mid-trial.
 
-``aimole experiment`` starts the same nodes as plain processes where ``ros2 launch`` is
-not installed.
+The trial manager is a lifecycle node; launched like this (``serve`` false) it configures and
+activates itself, learns the motions of its ``references`` parameter and exits. To serve
+``LearnMotion`` goals instead, run it with ``-p serve:=true`` and bring it up with ``ros2
+lifecycle set /trial_manager configure`` and ``activate`` (what ``aimole serve`` does).
+
+``aimole experiment`` and ``aimole serve`` start the same nodes as plain processes where
+``ros2 launch`` is not installed.
 """
 
 import os
