@@ -58,7 +58,7 @@ def test_help_lists_the_subcommands_and_options():
         assert option in serve.stdout
     experiment = _aimole("experiment", "--help", timeout=60)
     for option in ("--references", "--trials", "--duration", "--mode", "--timing", "--seed", "--output",
-                   "--target-tip-rms"):
+                   "--target-tip-rms", "--sample-time", "--feedback"):
         assert option in experiment.stdout
 
 
@@ -132,7 +132,31 @@ def test_safety_limits_that_refuse_the_motions_stop_the_experiment_before_any_no
     assert not run_dir.exists()
 
 
+@pytest.mark.timeout(300)
+def test_the_sample_time_option_runs_the_rig_at_that_rate(tmp_path):
+    # another rate than the parameter file's 100 Hz (a 1 kHz controller: 0.001), here 200 Hz
+    # on the shortest motions, two trials (the probes), to keep the test short
+    run_dir = tmp_path / "run"
+    completed = _aimole("experiment", "--references", "reach_and_inject", "--trials", "2",
+                        "--duration", DURATION, "--sample-time", "0.005", "--output",
+                        str(run_dir), timeout=280)
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    with AnyReader([run_dir / "bag"]) as reader:
+        wanted = [c for c in reader.connections
+                  if c.topic in ("/aimole/reference", "/aimole/trial_result")]
+        messages = {c.topic: reader.deserialize(raw, c.msgtype)
+                    for c, _, raw in reader.messages(connections=wanted)}
+    points = messages["/aimole/reference"].points
+    assert len(points) == 100
+    last = points[-1].time_from_start
+    assert last.sec + 1e-9 * last.nanosec == pytest.approx(float(DURATION))
+    assert messages["/aimole/trial_result"].sample_time == pytest.approx(0.005)
+    assert "sample_time=0.005" in (run_dir / "logs" / "scara_sim.log").read_text()
+
+
 @pytest.mark.parametrize("arguments, message", [
+    (["--sample-time", "-0.001"], "--sample-time must be a number of seconds"),
+    (["--sample-time", "nan"], "--sample-time must be a number of seconds"),
     (["--duration", "-1"], "--duration must be a finite number"),
     (["--duration", "nan"], "--duration must be a finite number"),
     (["--references", "nonexistent"], "invalid choice: 'nonexistent'"),

@@ -221,6 +221,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--trials", type=int, default=15, help="trials per reference, probes included")
     parser.add_argument("--duration", type=float, default=0.0,
                         help="trial length in seconds (0: each motion's own length)")
+    parser.add_argument("--sample-time", type=float, default=0.0, metavar="S",
+                        help="sample time of the built-in motions, the trial manager and the "
+                             "simulator in seconds, e.g. 0.001 for a 1 kHz controller (0: the "
+                             "parameter file's; motion files bring their own)")
     parser.add_argument("--mode", choices=MODES, default=None,
                         help="learner mode (default: the library's best-measured one)")
     parser.add_argument("--timing", choices=("lockstep", "realtime"), default="lockstep",
@@ -258,6 +262,9 @@ def _run_from_arguments(arguments: argparse.Namespace) -> int:
     if not (math.isfinite(arguments.target_tip_rms) and arguments.target_tip_rms >= 0.0):
         raise SystemExit(f"aimole experiment: --target-tip-rms must be a finite number of metres "
                          f">= 0, got {arguments.target_tip_rms}")
+    if not (math.isfinite(arguments.sample_time) and 0.0 <= arguments.sample_time <= 1.0):
+        raise SystemExit(f"aimole experiment: --sample-time must be a number of seconds in "
+                         f"(0, 1] (0: the parameter file's), got {arguments.sample_time}")
     if arguments.params_file is not None and not arguments.params_file.is_file():
         raise SystemExit(f"aimole experiment: no parameter file {arguments.params_file}")
     missing = [str(path) for path in arguments.reference if not path.is_file()]
@@ -273,9 +280,13 @@ def _run_from_arguments(arguments: argparse.Namespace) -> int:
     try:  # run_experiment checks the motions as the trial manager does, before any node starts
         if arguments.resume is not None:
             return _resume(settings, arguments)
+        settings.sample_time = arguments.sample_time
         if arguments.reference:
-            settings.sample_time = motion_files.file_sample_time(arguments.reference,
-                                                                 settings.parameter_file)
+            step = motion_files.file_sample_time(arguments.reference, settings.parameter_file)
+            if arguments.sample_time > 0.0 and abs(step - arguments.sample_time) > 1e-12:
+                raise ValueError(f"the motion files are sampled at {step:g} s, not at "
+                                 f"--sample-time {arguments.sample_time:g} s")
+            settings.sample_time = step
         return run_experiment(settings)
     except ValueError as error:  # a motion refused, the run folder holds a bag already, ...
         raise SystemExit(f"aimole experiment: {error}") from None
