@@ -100,14 +100,20 @@ def test_short_experiment_learns_and_writes_the_run_folder(tmp_path):
     assert counts["/aimole/reference"] == len(REFERENCES)
 
 
+def _parameter_file_with(tmp_path: Path, **trial_manager: float) -> Path:
+    """The package's parameter file with some trial manager values replaced."""
+    config = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
+    parameters = yaml.safe_load(config.read_text())
+    parameters["trial_manager"]["ros__parameters"].update(trial_manager)
+    parameter_file = tmp_path / "params.yaml"
+    parameter_file.write_text(yaml.safe_dump(parameters))
+    return parameter_file
+
+
 def test_a_failing_node_fails_the_experiment_and_stops_the_others(tmp_path):
     # the command line checks its own arguments; a parameter file can still hold a value a node
     # refuses, and then that node fails at start
-    config = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
-    parameters = yaml.safe_load(config.read_text())
-    parameters["trial_manager"]["ros__parameters"]["robot_timeout"] = -1.0
-    parameter_file = tmp_path / "params.yaml"
-    parameter_file.write_text(yaml.safe_dump(parameters))
+    parameter_file = _parameter_file_with(tmp_path, robot_timeout=-1.0)
     run_dir = tmp_path / "run"
     completed = _aimole("experiment", "--params-file", str(parameter_file), "--trials", "1",
                         "--output", str(run_dir), timeout=120)
@@ -118,11 +124,7 @@ def test_a_failing_node_fails_the_experiment_and_stops_the_others(tmp_path):
 
 def test_safety_limits_that_refuse_the_motions_stop_the_experiment_before_any_node(tmp_path):
     # the motions are checked with the trial manager's limits before anything starts
-    config = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
-    parameters = yaml.safe_load(config.read_text())
-    parameters["trial_manager"]["ros__parameters"]["tracking_error_margin"] = -1.0
-    parameter_file = tmp_path / "params.yaml"
-    parameter_file.write_text(yaml.safe_dump(parameters))
+    parameter_file = _parameter_file_with(tmp_path, tracking_error_margin=-1.0)
     run_dir = tmp_path / "run"
     completed = _aimole("experiment", "--params-file", str(parameter_file), "--trials", "1",
                         "--output", str(run_dir), timeout=120)
