@@ -58,7 +58,7 @@ def test_help_lists_the_subcommands_and_options():
         assert option in serve.stdout
     experiment = _aimole("experiment", "--help", timeout=60)
     for option in ("--references", "--trials", "--duration", "--mode", "--timing", "--seed", "--output",
-                   "--target-tip-rms"):
+                   "--target-tip-rms", "--sample-time", "--feedback"):
         assert option in experiment.stdout
 
 
@@ -100,14 +100,20 @@ def test_short_experiment_learns_and_writes_the_run_folder(tmp_path):
     assert counts["/aimole/reference"] == len(REFERENCES)
 
 
+def _parameter_file_with(tmp_path: Path, **trial_manager: float) -> Path:
+    """The package's parameter file with some trial manager values replaced."""
+    config = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
+    parameters = yaml.safe_load(config.read_text())
+    parameters["trial_manager"]["ros__parameters"].update(trial_manager)
+    parameter_file = tmp_path / "params.yaml"
+    parameter_file.write_text(yaml.safe_dump(parameters))
+    return parameter_file
+
+
 def test_a_failing_node_fails_the_experiment_and_stops_the_others(tmp_path):
     # the command line checks its own arguments; a parameter file can still hold a value a node
     # refuses, and then that node fails at start
-    config = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
-    parameters = yaml.safe_load(config.read_text())
-    parameters["trial_manager"]["ros__parameters"]["robot_timeout"] = -1.0
-    parameter_file = tmp_path / "params.yaml"
-    parameter_file.write_text(yaml.safe_dump(parameters))
+    parameter_file = _parameter_file_with(tmp_path, robot_timeout=-1.0)
     run_dir = tmp_path / "run"
     completed = _aimole("experiment", "--params-file", str(parameter_file), "--trials", "1",
                         "--output", str(run_dir), timeout=120)
@@ -118,11 +124,7 @@ def test_a_failing_node_fails_the_experiment_and_stops_the_others(tmp_path):
 
 def test_safety_limits_that_refuse_the_motions_stop_the_experiment_before_any_node(tmp_path):
     # the motions are checked with the trial manager's limits before anything starts
-    config = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
-    parameters = yaml.safe_load(config.read_text())
-    parameters["trial_manager"]["ros__parameters"]["tracking_error_margin"] = -1.0
-    parameter_file = tmp_path / "params.yaml"
-    parameter_file.write_text(yaml.safe_dump(parameters))
+    parameter_file = _parameter_file_with(tmp_path, tracking_error_margin=-1.0)
     run_dir = tmp_path / "run"
     completed = _aimole("experiment", "--params-file", str(parameter_file), "--trials", "1",
                         "--output", str(run_dir), timeout=120)
@@ -132,7 +134,31 @@ def test_safety_limits_that_refuse_the_motions_stop_the_experiment_before_any_no
     assert not run_dir.exists()
 
 
+@pytest.mark.timeout(300)
+def test_the_sample_time_option_runs_the_rig_at_that_rate(tmp_path):
+    # another rate than the parameter file's 100 Hz (a 1 kHz controller: 0.001), here 200 Hz
+    # on the shortest motions, two trials (the probes), to keep the test short
+    run_dir = tmp_path / "run"
+    completed = _aimole("experiment", "--references", "reach_and_inject", "--trials", "2",
+                        "--duration", DURATION, "--sample-time", "0.005", "--output",
+                        str(run_dir), timeout=280)
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    with AnyReader([run_dir / "bag"]) as reader:
+        wanted = [c for c in reader.connections
+                  if c.topic in ("/aimole/reference", "/aimole/trial_result")]
+        messages = {c.topic: reader.deserialize(raw, c.msgtype)
+                    for c, _, raw in reader.messages(connections=wanted)}
+    points = messages["/aimole/reference"].points
+    assert len(points) == 100
+    last = points[-1].time_from_start
+    assert last.sec + 1e-9 * last.nanosec == pytest.approx(float(DURATION))
+    assert messages["/aimole/trial_result"].sample_time == pytest.approx(0.005)
+    assert "sample_time=0.005" in (run_dir / "logs" / "scara_sim.log").read_text()
+
+
 @pytest.mark.parametrize("arguments, message", [
+    (["--sample-time", "-0.001"], "--sample-time must be a number of seconds"),
+    (["--sample-time", "nan"], "--sample-time must be a number of seconds"),
     (["--duration", "-1"], "--duration must be a finite number"),
     (["--duration", "nan"], "--duration must be a finite number"),
     (["--references", "nonexistent"], "invalid choice: 'nonexistent'"),
