@@ -422,10 +422,12 @@ def test_recorder_out_of_space_stops_the_experiment_and_keeps_the_bag_readable(t
         nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
                          references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
                          recorder_node="recorder")
-        assert probe.spin_until(lambda: commands.received, 60.0), nodes.log("trial_manager")
         assert recorder.wait(timeout=120.0) == 4, nodes.log("recorder")
         assert nodes.wait("trial_manager", 60.0) == 1, nodes.log("trial_manager")
-        assert probe.spin_until(lambda: commands.received[-1][1] == [0.0, 0.0], 10.0)
+        # the trial manager's last command (zero, also on exit) reaches the probe, which was
+        # matched long before, whenever in trial 0 the recorder stopped
+        assert probe.spin_until(lambda: commands.received and commands.received[-1][1] == [0.0, 0.0],
+                                10.0), commands.received[-3:]
         log = nodes.log("trial_manager")
     recorder_log = nodes.log("recorder")
     assert "recording stopped:" in recorder_log and "Traceback" not in recorder_log

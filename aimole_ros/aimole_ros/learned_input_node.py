@@ -43,6 +43,8 @@ PARAMETERS = (
     Param("link_lengths", None, "link lengths [m] for the needle-tip error; unset: the task's "
           "arm", kind=Parameter.Type.DOUBLE_ARRAY),
     Param("trials_per_reference", 1, "trials to play it for", 1),
+    Param("experiment_id", "", "id written to every input trajectory (header.frame_id) so that "
+          "the trial manager knows them from this node"),
 )
 
 
@@ -60,6 +62,7 @@ class LearnedInputNode(Node):
         lengths = values["link_lengths"]
         self._arm = ArmSpec(link_lengths=tuple(lengths)) if lengths else ArmSpec()
         self._trials = int(values["trials_per_reference"])
+        self._experiment_id = values["experiment_id"]
         self._reference = None
         self._first_error: float | None = None
         self._next_index = 0
@@ -122,7 +125,9 @@ class LearnedInputNode(Node):
         data = InputTrajectoryData(trial_index, self._reference.name, self._joint_names,
                                    self._learned.sample_time, self._learned.inputs, MODE,
                                    PHASE_CODES["done"])
-        self._input_pub.publish(input_trajectory_to_msg(data, self.get_clock().now().to_msg()))
+        msg = input_trajectory_to_msg(data, self.get_clock().now().to_msg())
+        msg.header.frame_id = self._experiment_id
+        self._input_pub.publish(msg)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -141,7 +141,7 @@ class ExperimentSettings:
                                   "duration": repr(float(self.duration))})
                 if self.references:
                     overrides["references"] = json.dumps(self.references)  # YAML: paths quoted
-        elif name == "watchdog":
+        elif name in ("watchdog", "learned_input"):
             overrides = {"experiment_id": self.experiment_id}
         elif name == "recorder":
             overrides = {"bag_dir": str(bag_dir)}
