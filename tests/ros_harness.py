@@ -29,6 +29,11 @@ SAMPLE_TIME = 0.01
 DURATION = 0.5  # the shortest trial the reference motions allow
 COUNT = 50  # samples of such a trial
 TORQUE_LIMITS = np.array(ArmSpec().torque_limits)
+#: ``stale_state_limit`` of realtime trials in tests that are not about stale states: on a
+#: loaded 2-core machine the simulator's wall-clock timer can miss the default 3 sample periods
+#: (a trial then aborted "stale joint state" before the fault a test injects); 50 samples
+#: (0.5 s) leaves the ending of a trial to the fault under test.
+LOADED_STALE_LIMIT = 50
 
 
 def short_reference(name: str, motion: str = "workspace_sweep") -> Reference:

@@ -31,7 +31,7 @@ from aimole_ros import topics
 from aimole_ros.bag import Bag
 from aimole_ros.experiment import experiment_environment
 from aimole_ros.conversions import InputTrajectoryData, input_trajectory_to_msg
-from ros_harness import PARAMETER_FILE, NodeProcesses, Probe
+from ros_harness import LOADED_STALE_LIMIT, PARAMETER_FILE, NodeProcesses, Probe
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 # Longer than Fast DDS's default participant lease (20 s): the frozen learner is dropped.
@@ -74,7 +74,23 @@ class Commands:
         return next((t for t, data in self.received if t > moment and not any(data)), None)
 
 
+#: ``stale_state_limit`` of the test that detects a dead arm driver by its stale states: 10
+#: samples (0.1 s) keeps a loaded machine's late state from ending the trial before the kill.
+STALE_TEST_LIMIT = 10
+
+
+def _tolerant_parameter_file(run_dir: Path) -> Path:
+    """The project's parameter file with :data:`LOADED_STALE_LIMIT` for realtime trials."""
+    parameters = yaml.safe_load(PARAMETER_FILE.read_text())
+    parameters["trial_manager"]["ros__parameters"]["stale_state_limit"] = LOADED_STALE_LIMIT
+    path = run_dir.parent / f"{run_dir.name}_parameters.yaml"
+    path.write_text(yaml.safe_dump(parameters))
+    return path
+
+
 def _start_experiment(run_dir: Path, *arguments: str) -> subprocess.Popen:
+    if "realtime" in arguments:  # not what the tests below are about (see LOADED_STALE_LIMIT)
+        arguments = ("--params-file", str(_tolerant_parameter_file(run_dir)), *arguments)
     return subprocess.Popen(
         [sys.executable, "-m", "aimole_ros.cli", "experiment", "--references", "workspace_sweep",
          "--output", str(run_dir), *arguments],
@@ -166,7 +182,8 @@ def test_simulator_killed_mid_trial_realtime_aborts_on_the_stale_state(tmp_path)
         nodes.start_node("watchdog", "aimole_ros.watchdog_node")
         nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
                          references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
-                         timing="realtime", recorder_node="recorder")
+                         timing="realtime", recorder_node="recorder",
+                         stale_state_limit=STALE_TEST_LIMIT)
         assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
         killed_at = time.monotonic()
         sim.send_signal(signal.SIGKILL)
@@ -187,7 +204,8 @@ def test_simulator_killed_mid_trial_realtime_aborts_on_the_stale_state(tmp_path)
     assert 30 <= applied < 200  # the rest of the trial was not streamed blind
     fault_log.record(
         "02_simulator_killed", "simulator (arm driver) SIGKILLed mid-trial (realtime, nodes started directly)",
-        "trial manager: no joint state newer than the previous tick's within 3 samples",
+        f"trial manager: no joint state newer than the previous tick's within "
+        f"{STALE_TEST_LIMIT} samples (stale_state_limit; default 3)",
         "zero torque, trial published as aborted (stale joint state); trial manager exit 1",
         round(time_to_zero, 3),
         f"bag opens; {len(results) - 1} completed trials and the aborted one ({applied} samples)")
@@ -202,7 +220,8 @@ def test_foreign_publisher_on_the_command_topic_aborts_the_trial_naming_it(tmp_p
         nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
         nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
                          references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
-                         timing="realtime", recorder_node="recorder")
+                         timing="realtime", recorder_node="recorder",
+                         stale_state_limit=LOADED_STALE_LIMIT)
         assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
         # a second node that commands [1e6, 1e6] N m: ten commands, one per joint state it sees
         foreign = intruder.publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
@@ -309,7 +328,8 @@ def test_a_stalled_learner_recovers_or_the_trial_manager_fails_fast(tmp_path, st
         learner = nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
         nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
                          references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
-                         timing="realtime", recorder_node="recorder")
+                         timing="realtime", recorder_node="recorder",
+                         stale_state_limit=LOADED_STALE_LIMIT)
         # stopped once trial 0 runs (2 s in realtime: the probe hears it in time, and the
         # learner cannot have the next input ready before trial 0's result)
         assert probe.spin_until(lambda: commands.received, 60.0), nodes.log("trial_manager")
@@ -534,7 +554,8 @@ def test_a_non_finite_joint_state_mid_trial_aborts_at_zero_torque(tmp_path):
         nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
         nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
                          references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
-                         timing="realtime", recorder_node="recorder")
+                         timing="realtime", recorder_node="recorder",
+                         stale_state_limit=LOADED_STALE_LIMIT)
         assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
         nan_states = driver.publisher(JointState, topics.JOINT_STATES, topics.STREAM_QOS)
         sent: list[float] = []

@@ -31,6 +31,7 @@ from aimole_ros.conversions import (
 )
 from ros_harness import (
     DURATION,
+    LOADED_STALE_LIMIT,
     JOINTS,
     SAMPLE_TIME,
     STATES,
@@ -119,6 +120,8 @@ def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", laws=No
     ``laws``: a feedback law (or None) per trial, sent with its input. ``refused``: an input for
     trial 0 sent first, which the trial manager must ignore.
     """
+    if timing == "realtime":
+        manager_parameters.setdefault("stale_state_limit", LOADED_STALE_LIMIT)
     with NodeProcesses(tmp_path) as nodes, Probe("fake_learner") as probe:
         nodes.start_node("scara_sim", "sim_scara.scara_sim_node", noise_std=0.0, mode=timing)
         references = probe.record(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
