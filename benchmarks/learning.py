@@ -64,7 +64,8 @@ from scara_task import reference_motions, tip_distance_mm  # noqa: E402
 from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams  # noqa: E402
 from sim_scara.measurement import DEFAULT_ANGLE_NOISE  # noqa: E402
 from family_baselines import FAMILY_METHODS, tune_family  # noqa: E402
-from plant_family import REFERENCE_NAME, family_group, held_out_members  # noqa: E402
+from plant_family import (REFERENCE_NAME, family_group, held_out_members,  # noqa: E402
+                          tuning_members)
 from targets import group_runs, targets_table, verdict_table  # noqa: E402
 from trial_records import trial_records  # noqa: E402
 
@@ -219,7 +220,7 @@ def run_aimole(variant: Variant, reference_name: str, seed: int, mode: str | Non
         record = {"trial": trial + 1, "phase": phase, "saturated_samples": arm.saturation_count,
                   "u_peak": np.abs(applied).max(0).tolist(), "error_norm": error_norm}
         if feedback:
-            tip = tip_errors_mm(outputs[-1], reference, variant.params)
+            tip = tip_distance_mm(reference, outputs[-1], variant.params)
             record.update(tip_rms_mm=float(np.sqrt(np.mean(tip**2))), tip_max_mm=float(tip.max()),
                           feedback_refusal=learner.feedback_refusal if phase == "learning" else None)
             if law is not None:
@@ -554,6 +555,9 @@ def main(argv=None) -> int:
                              "baselines tuned on tuning members only (family_baselines.py)")
     parser.add_argument("--members", type=int, default=10,
                         help="with --family: held-out members 1000..1000+K-1 (10)")
+    parser.add_argument("--tuning-members", action="store_true",
+                        help="with --family: the tuning members 0..K-1 instead (exploring design "
+                             "constants; never report these)")
     parser.add_argument("--targets", action="store_true",
                         help="print the targets table of issue 10 for every run in the tables")
     args = parser.parse_args(argv)
@@ -567,7 +571,8 @@ def main(argv=None) -> int:
             parser.error(f"no variant among {[v.name for v in variants()[1:]]}")
         methods = ["aimole"]
     elif args.family:
-        chosen, references = held_out_members(args.members), [REFERENCE_NAME]
+        pick = tuning_members if args.tuning_members else held_out_members
+        chosen, references = pick(args.members), [REFERENCE_NAME]
         methods = args.methods or list(FAMILY_METHODS)
     elif args.disturbances:
         chosen = [v for v in disturbance_variants() if args.variants is None or v.name in args.variants]

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
-from aimole_core import AIMOLE, FeedbackLaw, closed_loop_report, design_feedback, learn, riccati_gains
+from aimole_core import AIMOLE, FeedbackLaw, LearningProblem, closed_loop_report, design_feedback, learn, riccati_gains
+from aimole_core.correction_bound import (best_trial_bound, correction_bound, demanded_correction,
+                                          measured_bound)
 from aimole_core.feedback import windowed_weights
 from core_plants import (FeedbackLinearPlant, LinearModel, LinearPlant, LoopedPlant,  # noqa: F401
                          NonlinearPlant3, one_blas_thread)
@@ -176,8 +178,9 @@ def test_learning_with_feedback_converges_and_learns_from_the_applied_input():
 
 
 def test_feedback_under_a_non_repeating_disturbance_is_no_worse_than_feedforward_alone():
-    # with the correction bounded by the trust region the gain is small here (measured: eps
-    # 0.983 against 0.990 on trial 10); the test guards safety and the direction, not a size
+    # the correction bounded by the trust region alone gained little here (eps 0.983 against
+    # 0.990 on trial 10); bounded also by the deviation the trials measured, the feedback
+    # rejects the disturbance (measured: eps 0.001 against 0.99)
     reference = smooth_reference(50, [0.3, -0.2], LinearPlant().c @ LinearPlant().x0)
     final = {}
     for feedback in (False, True):
@@ -185,7 +188,7 @@ def test_feedback_under_a_non_repeating_disturbance_is_no_worse_than_feedforward
         result = learn(plant, reference, plant.c, 0.05, trials=10, feedback=feedback)
         final[feedback] = result.normalized_errors[-1]
         assert max(result.normalized_errors) < 1.5, result.normalized_errors
-    assert final[True] < final[False], final
+    assert final[True] < 0.1 * final[False], final
 
 
 def test_learning_with_feedback_on_a_nonlinear_plant():
@@ -229,3 +232,62 @@ def test_feedback_is_a_boolean_option():
     with pytest.raises(ValueError, match="feedback must be True or False"):
         AIMOLE(reference, plant.c, 0.05, feedback="yes")
     assert AIMOLE(reference, plant.c, 0.05, feedback=True).feedback_law is None  # probing
+
+
+def test_the_demanded_correction_is_what_the_law_applies_when_nothing_clips():
+    rng = np.random.default_rng(3)
+    num_samples, m, r_dim = 12, 4, 2
+    gains = rng.standard_normal((num_samples, r_dim, m))
+    states = rng.standard_normal((num_samples + 1, m))
+    u_ff = rng.standard_normal((num_samples, r_dim))
+    law = FeedbackLaw(gains, states, u_ff)
+    x = states + 0.1 * rng.standard_normal(states.shape)
+    demand = demanded_correction(law, x)
+    applied = np.array([law.applied_input(n, x[n]) for n in range(num_samples)])
+    np.testing.assert_allclose(demand, applied - u_ff, atol=1e-12)
+    # a bounded law applies less, but the demand is the unbounded one
+    bounded = FeedbackLaw(gains, states, u_ff, correction_limit=np.full(r_dim, 0.01))
+    np.testing.assert_allclose(demanded_correction(bounded, x), demand)
+    assert np.abs(demand).max() > 0.01
+    with pytest.raises(ValueError, match="shape"):
+        demanded_correction(law, x[:-1])
+
+
+def test_the_measured_bound_covers_three_standard_deviations_and_only_raises_the_trust_bound():
+    demand = np.array([[1.0, 0.0], [-1.0, 2.0], [1.0, np.nan], [-1.0, 0.0]])
+    np.testing.assert_allclose(measured_bound(demand), [3.0, 3.0])  # nan left out (as 0)
+    trust = np.array([0.5, 4.0])
+    np.testing.assert_allclose(correction_bound(trust, measured_bound(demand)), [3.0, 4.0])
+    np.testing.assert_allclose(correction_bound(trust, None), trust)
+    assert correction_bound(None, measured_bound(demand)) is None  # a rule that bounds nothing
+
+
+def test_a_worse_trial_cannot_raise_the_feedbacks_authority():
+    # a loop that diverges on the plant demands more and more correction, but its trials are
+    # worse: the bound comes from the best trial's record
+    bounds = {2: np.array([0.1, 0.1]), 3: np.array([5.0, 5.0]), 4: np.array([50.0, 50.0])}
+    errors = [1.0, 0.9, 0.4, 0.8, 2.0]
+    np.testing.assert_allclose(best_trial_bound(bounds, errors), [0.1, 0.1])
+    assert best_trial_bound({}, errors) is None
+
+
+def test_the_learner_bounds_the_correction_by_the_best_trials_measured_deviation():
+    plant = FeedbackLinearPlant(disturbance=0.02, seed=4)
+    reference = smooth_reference(50, [0.3, -0.2], plant.c @ plant.x0)
+    learner = AIMOLE(reference, plant.c, 0.05, feedback=True)
+    records, raised = {}, 0
+    for _ in range(8):
+        u, law = learner.next_input(), learner.feedback_law
+        x = plant.run_trial(u, feedback=law)
+        if law is not None:
+            records[learner.num_trials] = measured_bound(demanded_correction(law, x))
+        learner.observe(plant.last_applied_input, x)
+        problem = LearningProblem(learner.reference, learner.output_matrix, learner.input_limits,
+                                  learner.noise_std, learner.seed)
+        if learner.feedback_law is not None:
+            expected = correction_bound(learner.rule.feedback_bound(problem),
+                                        best_trial_bound(records, learner.normalized_errors))
+            np.testing.assert_allclose(learner.feedback_law.correction_limit, expected)
+            # the disturbance needs more than the trust region lets through (early on)
+            raised += bool(np.any(expected > learner.rule.feedback_bound(problem)))
+    assert records and learner.feedback_law is not None and raised > 0

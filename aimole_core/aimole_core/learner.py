@@ -23,7 +23,9 @@ proposal. Everything is deterministic given ``seed`` and the observations.
 
 With ``feedback=True`` every learning trial also gets a time-varying LQR law designed from the
 model along the trial the rule predicts (:mod:`.feedback`): the plant applies
-``u_ff(n) - K_n (x(n) - x_pred(n))`` and the learner learns from the applied torques. A plant
+``u_ff(n) - K_n (x(n) - x_pred(n))`` and the learner learns from the applied torques. The
+correction is bounded by the larger of the rule's trust-region bound and the deviations the
+best trial with a law measured (:mod:`.correction_bound`). A plant
 that changes the proposed input in ways the learner does not know (a feedback loop of its
 own) is refused: the rules take their steps from applied inputs, so such a plant would be
 given the same input trial after trial (see :meth:`AIMOLE.observe`).
@@ -39,6 +41,8 @@ from typing import Dict, List, Optional, Sequence, Tuple, Type, Union
 
 import numpy as np
 
+from .correction_bound import (best_trial_bound, correction_bound, demanded_correction,
+                               measured_bound)
 from .dynamics_model import GPDynamicsModel
 from .excitation import ExcitationSearch, noise_std_estimate
 from .feedback import FeedbackLaw, design_feedback
@@ -318,6 +322,8 @@ class AIMOLE:
         self.state_noise: Optional[np.ndarray] = None
         # consecutive trials whose applied input was not the one the learner chose
         self._foreign_inputs = 0
+        # per trial that ran a law: the bound its measured deviations call for (.correction_bound)
+        self._measured_bounds: Dict[int, np.ndarray] = {}
 
     @property
     def num_trials(self) -> int:
@@ -383,6 +389,9 @@ class AIMOLE:
                                   self.noise_std, self.seed)
         report, model, warm, seconds = self.last_report, self.model, self._warm_starts, 0.0
         state_noise, law, refusal = self.state_noise, None, None
+        measured_bounds = dict(self._measured_bounds)
+        if self.feedback_law is not None:
+            measured_bounds[trial.index] = measured_bound(demanded_correction(self.feedback_law, x))
         if phase == "probing":
             excitation = excitation.proposal_after(outputs, x[0] @ self.output_matrix.T)
             # the same white-noise floor estimate on every state (velocities included)
@@ -402,8 +411,9 @@ class AIMOLE:
             model = proposal.model or model
             if self.feedback:
                 feedback_start = time.perf_counter()
-                law, refusal = self._design_law(proposal, model, trials, state_noise,
-                                                rule.feedback_bound(problem))
+                bound = correction_bound(rule.feedback_bound(problem), best_trial_bound(
+                    measured_bounds, self.normalized_errors + [eps]))
+                law, refusal = self._design_law(proposal, model, trials, state_noise, bound)
                 proposal.feedback = law
                 report.seconds["feedback"] = time.perf_counter() - feedback_start
             seconds = time.perf_counter() - start
@@ -411,6 +421,7 @@ class AIMOLE:
         self._excitation, self.phase, self.rule = excitation, phase, rule
         self.state_noise, self.feedback_law, self.feedback_refusal = state_noise, law, refusal
         self._foreign_inputs = foreign
+        self._measured_bounds = measured_bounds
         self._trials = trials
         self._first_error_norm = first
         self.normalized_errors.append(eps)

@@ -1,0 +1,122 @@
+"""How far the feedback may move the input: a bound from the deviations the trials measured.
+
+A feedback law (:class:`.FeedbackLaw`) corrects the feedforward by ``-K_n (x(n) - x_pred(n))``
+per sample. The correction is an input change the model has not vetted, so the step rule
+bounds it by its trust region (:meth:`.StepRule.feedback_bound`). That bound alone ties the
+feedback's authority to how well the *feedforward* steps are predicted: under a disturbance
+that differs every trial, trials keep coming out worse than predicted, the radius shrinks, and
+the feedback is reined in exactly when it is needed (measured on the simulated SCARA with a
+drifting heartbeat: the tip error grew from 0.2-0.4 mm on trial 10 to 6-13 mm on trial 15,
+docs/BENCHMARKS.md).
+
+The feedback's own record says how much correction the plant needs: on every trial that ran a
+law, the correction the law *asked for* (before any bound) from the states measured,
+:func:`demanded_correction`. Its spread over the trial, :data:`COVERAGE` times its RMS per
+input (:func:`measured_bound`), is the deviation this plant shows under its disturbances. The
+learner takes that record from the best trial so far among those that ran a law: a trial whose
+correction made things worse never becomes the best one, so a loop that diverges on the plant
+(its demand growing with its own action) cannot raise its authority by diverging. The bound of
+the next trial is the larger of the trust region's and the measured one
+(:func:`correction_bound`).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Optional, Sequence
+
+import numpy as np
+
+from .feedback import FeedbackLaw
+
+#: The measured bound covers this many standard deviations of the demanded correction (the
+#: three-sigma rule: 99.7 % of the samples of a Gaussian deviation).
+COVERAGE = 3.0
+
+
+def demanded_correction(law: FeedbackLaw, x_measured: np.ndarray) -> np.ndarray:
+    """The correction ``-K_n (x(n) - x_pred(n))`` the law asked for on a trial, before any bound.
+
+    Parameters
+    ----------
+    law : FeedbackLaw
+        The law the trial ran.
+    x_measured : ndarray, shape (N+1, M)
+        The trial's measured states (row ``n`` the state the law saw at sample ``n``).
+
+    Returns
+    -------
+    ndarray, shape (N, R)
+
+    Raises
+    ------
+    ValueError
+        If ``x_measured`` does not have the law's shape.
+    """
+    x = np.asarray(x_measured, dtype=float)
+    if x.shape != law.states.shape:
+        raise ValueError(f"x_measured must have shape {law.states.shape}, got {x.shape}")
+    deviation = x[:-1] - law.states[:-1]
+    return -np.einsum("nrm,nm->nr", law.gains, deviation)
+
+
+def measured_bound(demand: np.ndarray) -> np.ndarray:
+    """:data:`COVERAGE` times the RMS over samples of a demanded correction, per input.
+
+    Parameters
+    ----------
+    demand : ndarray, shape (N, R)
+        :func:`demanded_correction`.
+
+    Returns
+    -------
+    ndarray, shape (R,)
+        Finite and non-negative (non-finite samples are left out).
+    """
+    demand = np.asarray(demand, dtype=float)
+    finite = np.where(np.isfinite(demand), demand, 0.0)
+    return COVERAGE * np.sqrt(np.mean(finite**2, axis=0))
+
+
+def best_trial_bound(bounds: Mapping[int, np.ndarray],
+                     errors: Sequence[float]) -> Optional[np.ndarray]:
+    """The measured bound of the best trial (smallest normalised error) among those that ran a law.
+
+    Parameters
+    ----------
+    bounds : mapping of int to ndarray, shape (R,)
+        :func:`measured_bound` per 0-based trial index that ran a law.
+    errors : sequence of float
+        ``eps`` per trial, indexed like ``bounds``' keys.
+
+    Returns
+    -------
+    ndarray, shape (R,), or None
+        ``None`` if no trial ran a law.
+    """
+    if not bounds:
+        return None
+    best = min(bounds, key=lambda k: (errors[k], k))
+    return np.asarray(bounds[best], dtype=float)
+
+
+def correction_bound(trust_bound: Optional[np.ndarray],
+                     measured: Optional[np.ndarray]) -> Optional[np.ndarray]:
+    """The bound of the next trial's correction: the larger of the two, per input.
+
+    Parameters
+    ----------
+    trust_bound : ndarray, shape (R,), or None
+        The step rule's (:meth:`.StepRule.feedback_bound`); ``None``: the rule bounds nothing.
+    measured : ndarray, shape (R,), or None
+        :func:`measured_bound` of the best trial that ran a law; ``None`` before there is one.
+
+    Returns
+    -------
+    ndarray, shape (R,), or None
+        ``None`` (unbounded) only if the rule bounds nothing.
+    """
+    if trust_bound is None:
+        return None
+    if measured is None:
+        return np.asarray(trust_bound, dtype=float)
+    return np.maximum(np.asarray(trust_bound, dtype=float), np.asarray(measured, dtype=float))
