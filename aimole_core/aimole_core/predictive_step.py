@@ -317,7 +317,8 @@ class PredictiveRule(StepRule):
     def feedback_bound(self, problem: LearningProblem) -> Optional[np.ndarray]:
         # the trust radius shared equally by every sample and input: a correction within it
         # keeps ||delta_fb||_q <= radius, so a shrinking radius (failed steps) also reins in
-        # a feedback that regulates to a wrong prediction
+        # a feedback that regulates to a wrong prediction; the learner raises it to the
+        # deviation its best trial with a law measured (.correction_bound)
         if self.state is None:
             return None
         size = self.state.anchor_input.size

@@ -213,7 +213,8 @@ class StepRule(ABC):
         """Largest feedback correction per input and sample for the next trial.
 
         A rule with a trust region bounds the correction like its own steps: it changes the
-        input where the model has not been checked.
+        input where the model has not been checked. :class:`.AIMOLE` takes the larger of this
+        and the bound the trials' measured deviations call for (:mod:`.correction_bound`).
 
         Parameters
         ----------
