@@ -179,8 +179,8 @@ def test_learning_with_feedback_converges_and_learns_from_the_applied_input():
 
 def test_feedback_under_a_non_repeating_disturbance_is_no_worse_than_feedforward_alone():
     # the correction bounded by the trust region alone gained little here (eps 0.983 against
-    # 0.990 on trial 10); bounded also by the deviation the trials measured, the feedback
-    # rejects the disturbance (measured: eps 0.001 against 0.99)
+    # 0.990 on trial 10); bounded also by the deviation the trials measured (growing like a
+    # trust radius), the feedback rejects most of it (measured: eps 0.308 against 0.990)
     reference = smooth_reference(50, [0.3, -0.2], LinearPlant().c @ LinearPlant().x0)
     final = {}
     for feedback in (False, True):
@@ -188,7 +188,7 @@ def test_feedback_under_a_non_repeating_disturbance_is_no_worse_than_feedforward
         result = learn(plant, reference, plant.c, 0.05, trials=10, feedback=feedback)
         final[feedback] = result.normalized_errors[-1]
         assert max(result.normalized_errors) < 1.5, result.normalized_errors
-    assert final[True] < 0.1 * final[False], final
+    assert final[True] < 0.5 * final[False], final
 
 
 def test_learning_with_feedback_on_a_nonlinear_plant():
@@ -260,6 +260,8 @@ def test_the_measured_bound_covers_three_standard_deviations_and_only_raises_the
     np.testing.assert_allclose(correction_bound(trust, measured_bound(demand)), [3.0, 4.0])
     np.testing.assert_allclose(correction_bound(trust, None), trust)
     assert correction_bound(None, measured_bound(demand)) is None  # a rule that bounds nothing
+    # a demand far beyond the bound the trial ran with was never tried: at most double it
+    np.testing.assert_allclose(measured_bound(demand, limit=np.array([0.25, 10.0])), [0.5, 3.0])
 
 
 def test_a_worse_trial_cannot_raise_the_feedbacks_authority():
@@ -280,7 +282,8 @@ def test_the_learner_bounds_the_correction_by_the_best_trials_measured_deviation
         u, law = learner.next_input(), learner.feedback_law
         x = plant.run_trial(u, feedback=law)
         if law is not None:
-            records[learner.num_trials] = measured_bound(demanded_correction(law, x))
+            records[learner.num_trials] = measured_bound(demanded_correction(law, x),
+                                                         law.correction_limit)
         learner.observe(plant.last_applied_input, x)
         problem = LearningProblem(learner.reference, learner.output_matrix, learner.input_limits,
                                   learner.noise_std, learner.seed)

@@ -12,7 +12,10 @@ docs/BENCHMARKS.md).
 The feedback's own record says how much correction the plant needs: on every trial that ran a
 law, the correction the law *asked for* (before any bound) from the states measured,
 :func:`demanded_correction`. Its spread over the trial, :data:`COVERAGE` times its RMS per
-input (:func:`measured_bound`), is the deviation this plant shows under its disturbances. The
+input (:func:`measured_bound`), is the deviation this plant shows under its disturbances. Like
+a trust radius it grows at most by :data:`GROWTH` per trial over the bound the trial ran with
+(a demand far beyond what was applied was never tried, e.g. a loop regulating to a prediction
+the plant did not follow, measured: demands 500 times the bound on a family member). The
 learner takes that record from the best trial so far among those that ran a law: a trial whose
 correction made things worse never becomes the best one, so a loop that diverges on the plant
 (its demand growing with its own action) cannot raise its authority by diverging. The bound of
@@ -31,6 +34,9 @@ from .feedback import FeedbackLaw
 #: The measured bound covers this many standard deviations of the demanded correction (the
 #: three-sigma rule: 99.7 % of the samples of a Gaussian deviation).
 COVERAGE = 3.0
+#: At most this factor over the bound a trial ran with, as the trust radius grows per trial
+#: (:data:`.predictive_step.GROW_FACTOR`, Nocedal & Wright's doubling).
+GROWTH = 2.0
 
 
 def demanded_correction(law: FeedbackLaw, x_measured: np.ndarray) -> np.ndarray:
@@ -59,13 +65,16 @@ def demanded_correction(law: FeedbackLaw, x_measured: np.ndarray) -> np.ndarray:
     return -np.einsum("nrm,nm->nr", law.gains, deviation)
 
 
-def measured_bound(demand: np.ndarray) -> np.ndarray:
-    """:data:`COVERAGE` times the RMS over samples of a demanded correction, per input.
+def measured_bound(demand: np.ndarray, limit: Optional[np.ndarray] = None) -> np.ndarray:
+    """:data:`COVERAGE` times the RMS over samples of a demanded correction, per input, at most
+    :data:`GROWTH` times the bound the trial ran with.
 
     Parameters
     ----------
     demand : ndarray, shape (N, R)
         :func:`demanded_correction`.
+    limit : ndarray, shape (R,), optional
+        The trial's :attr:`.FeedbackLaw.correction_limit` (``None``: it ran unbounded).
 
     Returns
     -------
@@ -74,7 +83,10 @@ def measured_bound(demand: np.ndarray) -> np.ndarray:
     """
     demand = np.asarray(demand, dtype=float)
     finite = np.where(np.isfinite(demand), demand, 0.0)
-    return COVERAGE * np.sqrt(np.mean(finite**2, axis=0))
+    bound = COVERAGE * np.sqrt(np.mean(finite**2, axis=0))
+    if limit is not None:
+        bound = np.minimum(bound, GROWTH * np.asarray(limit, dtype=float))
+    return bound
 
 
 def best_trial_bound(bounds: Mapping[int, np.ndarray],

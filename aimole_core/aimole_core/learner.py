@@ -391,7 +391,8 @@ class AIMOLE:
         state_noise, law, refusal = self.state_noise, None, None
         measured_bounds = dict(self._measured_bounds)
         if self.feedback_law is not None:
-            measured_bounds[trial.index] = measured_bound(demanded_correction(self.feedback_law, x))
+            measured_bounds[trial.index] = measured_bound(demanded_correction(self.feedback_law, x),
+                                                          self.feedback_law.correction_limit)
         if phase == "probing":
             excitation = excitation.proposal_after(outputs, x[0] @ self.output_matrix.T)
             # the same white-noise floor estimate on every state (velocities included)
