@@ -526,7 +526,7 @@ CORE_AT_IMPORT = core_fingerprint()
 def main(argv=None) -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, default=5, help="number of seeds per reference (5)")
+    parser.add_argument("--seeds", type=int, default=5, help="number of seeds per reference (5); 0: no runs, tables from --merge only")
     parser.add_argument("--first-seed", type=int, default=0, help="seeds first..first+S-1 (0)")
     parser.add_argument("--references", nargs="+", default=None,
                         choices=list(reference_motions(SAMPLE_TIME)), help="default: all three")
@@ -582,6 +582,8 @@ def main(argv=None) -> int:
     else:
         chosen, methods = variants()[:1], args.methods or list(METHODS)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
+    # --seeds 0 runs nothing (tables from --merge only), with --family too
+    runs_wanted = args.seeds > 0
     if args.family:
         seeds = [member.seed for member in chosen]  # each member runs on its own seed
     args.output.mkdir(parents=True, exist_ok=True)
@@ -598,9 +600,10 @@ def main(argv=None) -> int:
     if args.family:
         for member in chosen:
             print(member.describe(), flush=True)
-        tuned.update(tune_family(chosen, methods, tuned, args.workers))
-        print(f"[{time.perf_counter() - start:6.0f} s] family baselines tuned", flush=True)
-    results = run_all(chosen, references, methods, seeds, args.workers, tuned)
+        if runs_wanted:
+            tuned.update(tune_family(chosen, methods, tuned, args.workers))
+            print(f"[{time.perf_counter() - start:6.0f} s] family baselines tuned", flush=True)
+    results = run_all(chosen, references, methods, seeds, args.workers, tuned) if runs_wanted else {}
     elapsed = time.perf_counter() - start
     new_keys = set(results)
     results = {**merged, **results}
