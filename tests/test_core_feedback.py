@@ -271,6 +271,8 @@ def test_a_worse_trial_cannot_raise_the_feedbacks_authority():
     errors = [1.0, 0.9, 0.4, 0.8, 2.0]
     np.testing.assert_allclose(best_trial_bound(bounds, errors), [0.1, 0.1])
     assert best_trial_bound({}, errors) is None
+    # the only trials with a law were worse than one without: no record to keep
+    assert best_trial_bound({3: np.array([5.0, 5.0]), 4: np.array([50.0, 50.0])}, errors) is None
 
 
 def test_the_learner_bounds_the_correction_by_the_best_trials_measured_deviation():

@@ -16,9 +16,9 @@ input (:func:`measured_bound`), is the deviation this plant shows under its dist
 a trust radius it grows at most by :data:`GROWTH` per trial over the bound the trial ran with
 (a demand far beyond what was applied was never tried, e.g. a loop regulating to a prediction
 the plant did not follow, measured: demands 500 times the bound on a family member). The
-learner takes that record from the best trial so far among those that ran a law: a trial whose
-correction made things worse never becomes the best one, so a loop that diverges on the plant
-(its demand growing with its own action) cannot raise its authority by diverging. The bound of
+learner takes that record from the best trial so far, and only if that trial ran a law: a trial
+whose correction made things worse never becomes the best one, so a loop that diverges on the
+plant (its demand growing with its own action) cannot raise its authority by diverging. The bound of
 the next trial is the larger of the trust region's and the measured one
 (:func:`correction_bound`).
 """
@@ -91,24 +91,26 @@ def measured_bound(demand: np.ndarray, limit: Optional[np.ndarray] = None) -> np
 
 def best_trial_bound(bounds: Mapping[int, np.ndarray],
                      errors: Sequence[float]) -> Optional[np.ndarray]:
-    """The measured bound of the best trial (smallest normalised error) among those that ran a law.
+    """The measured bound of the best trial so far (smallest normalised error), if it ran a law.
 
     Parameters
     ----------
     bounds : mapping of int to ndarray, shape (R,)
         :func:`measured_bound` per 0-based trial index that ran a law.
     errors : sequence of float
-        ``eps`` per trial, indexed like ``bounds``' keys.
+        ``eps`` of every trial so far, indexed like ``bounds``' keys.
 
     Returns
     -------
     ndarray, shape (R,), or None
-        ``None`` if no trial ran a law.
+        ``None`` if the best trial ran no law (a law whose trial was worse than a trial
+        without one has shown no authority to keep; measured: the only law-run trial of a
+        seed, at eps 2.4, otherwise kept its doubled bound on every later trial, eps 10).
     """
-    if not bounds:
+    if not len(errors):
         return None
-    best = min(bounds, key=lambda k: (errors[k], k))
-    return np.asarray(bounds[best], dtype=float)
+    best = min(range(len(errors)), key=lambda k: (errors[k], k))
+    return None if best not in bounds else np.asarray(bounds[best], dtype=float)
 
 
 def correction_bound(trust_bound: Optional[np.ndarray],

@@ -25,7 +25,7 @@ With ``feedback=True`` every learning trial also gets a time-varying LQR law des
 model along the trial the rule predicts (:mod:`.feedback`): the plant applies
 ``u_ff(n) - K_n (x(n) - x_pred(n))`` and the learner learns from the applied torques. The
 correction is bounded by the larger of the rule's trust-region bound and the deviations the
-best trial with a law measured (:mod:`.correction_bound`). A plant
+best trial so far measured, if it ran a law (:mod:`.correction_bound`). A plant
 that changes the proposed input in ways the learner does not know (a feedback loop of its
 own) is refused: the rules take their steps from applied inputs, so such a plant would be
 given the same input trial after trial (see :meth:`AIMOLE.observe`).
