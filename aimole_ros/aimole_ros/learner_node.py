@@ -6,7 +6,10 @@ Topics (names and QoS in :mod:`aimole_ros.topics`):
   reference name is ``header.frame_id``, see :mod:`aimole_ros.conversions`). A reference with a
   new name starts a fresh ``AIMOLE`` and answers with the input for trial 0;
 * subscribes ``/aimole/trial_result`` (``aimole_msgs/TrialResult``): observed, then answered
-  with ``/aimole/progress`` and the next ``/aimole/input_trajectory``;
+  with ``/aimole/progress`` and the next ``/aimole/input_trajectory``. With the parameter
+  ``feedback`` the learner is ``AIMOLE(feedback=True)``: each learning trial's input carries the
+  LQR law designed for it (``InputTrajectory.feedback_*``), and the learner observes the torques
+  the trial manager actually applied (``TrialResult.input``: feedforward plus feedback, clipped);
 * publishes ``/aimole/learner_config`` once (JSON of mode, seed and torque limits) so that a
   bag holds everything an offline re-run needs.
 
@@ -14,6 +17,10 @@ Every message is checked before it touches the learner: names are matched by nam
 finite values, the reference name and the trial index (must be the next one expected). A bad
 message is answered with a logged error; the learner is not updated and the node keeps running.
 Aborted trials are logged and not learned from.
+
+With ``resume_bag`` set (``aimole experiment --resume``), a reference recorded in that bag
+continues from its recorded trials (:func:`aimole_ros.resume.resumed_learner`): the first input
+is the one the learner would have sent after the last of them, for the trial that follows.
 """
 
 from __future__ import annotations
@@ -48,8 +55,12 @@ PARAMETERS = (
           kind=Parameter.Type.DOUBLE_ARRAY),
     Param("link_lengths", None, "link lengths [m] for the needle-tip error; unset: the task's "
           "arm", kind=Parameter.Type.DOUBLE_ARRAY),
+    Param("feedback", False, "send a time-varying LQR feedback law with every learning trial's "
+          "input (AIMOLE(feedback=True)); learned from the applied torques"),
     Param("trials_per_reference", 0, "observed trials after which a reference is done (no "
           "further input); 0 for no limit", 0),
+    Param("resume_bag", "", "bag of a run to continue: its references start from their "
+          "recorded trials (empty: every reference starts afresh)"),
 )
 
 
@@ -68,9 +79,14 @@ def learner_config(values: dict) -> LearnerConfig:
     joints, limits = tuple(values["joint_names"]), [float(v) for v in values["torque_limits"]]
     if len(limits) not in (0, len(joints)) or any(v <= 0.0 for v in limits):
         raise ValueError(f"torque_limits {limits} must be one positive value per joint or empty")
+    if values["feedback"] and not limits:
+        # the trial manager clips the law's torques into the arm's limits; a learner without
+        # them would expect other torques than were applied and refuse the trials
+        raise ValueError("feedback needs torque_limits: the learner must know the limits the "
+                         "feedback law's torques are clipped into")
     return LearnerConfig(mode=values["mode"] or None, seed=int(values["seed"]),
                          input_limits=(tuple(-v for v in limits), tuple(limits)) if limits else None,
-                         input_names=joints)
+                         input_names=joints, feedback=bool(values["feedback"]))
 
 
 def check_trial(trial: TrialData, reference: Reference | None, expected_index: int) -> None:
@@ -112,6 +128,14 @@ class LearnerNode(Node):
         self._reference: Reference | None = None
         self._learner: AIMOLE | None = None
         self._pending_input: InputTrajectoryData | None = None
+        self._resume = None
+        if values["resume_bag"]:
+            from aimole_ros.recorded_experiment import RecordedExperiment  # rosbags: only here
+
+            self._resume = RecordedExperiment.from_bag(values["resume_bag"])
+            if self._resume.config != self._config:
+                raise ValueError(f"resume_bag: recorded learner configuration "
+                                 f"{self._resume.config} differs from this one {self._config}")
 
         self._input_pub = self.create_publisher(InputTrajectory, topics.INPUT_TRAJECTORY,
                                                 topics.LATCHED_QOS)
@@ -146,11 +170,21 @@ class LearnerNode(Node):
                 raise MessageError(f"{reference.name!r} differs from the reference being learned "
                                    "under that name (a new motion needs a new name)")
             return  # re-delivered
-        self._learner = self._config.learner(reference.positions, reference.sample_time)
+        resumed = None
+        if self._resume is not None:
+            from aimole_ros.resume import resumed_learner
+
+            resumed = resumed_learner(self._resume, self._config, reference)
+        if resumed is None:
+            first, self._learner = 0, self._config.learner(reference.positions, reference.sample_time)
+            inputs = self._learner.next_input()
+        else:
+            self._learner, first, inputs = resumed
         self._reference = reference
         self.get_logger().info(f"new reference {reference.name!r}: {reference.num_samples} "
-                               f"samples at {reference.sample_time} s, mode {self._learner.mode}")
-        self._publish_input(0, self._learner.next_input())
+                               f"samples at {reference.sample_time} s, mode {self._learner.mode}"
+                               + (f", resumed at trial {first}" if first else ""))
+        self._publish_input(first, inputs)
 
     def _learn(self, trial: TrialData) -> None:
         """Observe one trial, report progress and publish the next input."""
@@ -159,9 +193,12 @@ class LearnerNode(Node):
             self.get_logger().warning(f"trial {trial.trial_index} of {trial.reference_name!r} "
                                       f"aborted ({trial.abort_reason}); not learning from it")
             return
-        if self._pending_input is not None and not np.array_equal(trial.inputs,
-                                                                  self._pending_input.inputs):
-            # observe() allows it, but on this rig it means the trial manager altered the input.
+        expected = self._learner.expected_input(np.array(trial.states))
+        # the law's torques are recomputed here in another memory layout: equal to rounding
+        if self._pending_input is not None and not np.allclose(
+                trial.inputs, expected, rtol=0.0, atol=1e-12 * max(1.0, np.max(np.abs(expected)))):
+            # observe() allows it once, but on this rig it means the trial manager altered the
+            # input (the feedforward, or the feedback law at the measured states).
             self.get_logger().warning(f"trial {trial.trial_index} applied another input than sent")
         started = time.perf_counter()
         self._learner.observe(np.array(trial.inputs), np.array(trial.states))
@@ -181,12 +218,17 @@ class LearnerNode(Node):
             f"{trial.reference_name} trial {trial.trial_index}: eps {progress.normalized_error:.4f}"
             f", tip rms {rms_mm:.3f} mm max {max_mm:.3f} mm, {progress.compute_time:.2f} s")
         if next_input is not None:
+            if self._learner.feedback_refusal is not None:
+                self.get_logger().warning(f"trial {trial.trial_index + 1} runs without feedback: "
+                                          f"{self._learner.feedback_refusal}")
             self._publish_input(trial.trial_index + 1, next_input)
 
     def _publish_input(self, trial_index: int, inputs: np.ndarray) -> None:
+        law = self._learner.feedback_law
         self._pending_input = InputTrajectoryData(
             trial_index, self._reference.name, self._joint_names, self._reference.sample_time,
-            inputs, self._learner.mode, PHASE_CODES[self._learner.phase])
+            inputs, self._learner.mode, PHASE_CODES[self._learner.phase], law,
+            self._state_names if law is not None else ())
         self._input_pub.publish(input_trajectory_to_msg(self._pending_input,
                                                         self.get_clock().now().to_msg()))
 
