@@ -276,6 +276,9 @@ def test_a_worse_trial_cannot_raise_the_feedbacks_authority():
 
 
 def test_the_learner_bounds_the_correction_by_the_best_trials_measured_deviation():
+    # the expected bound written out from its definition, sample by sample: per input, 3 times
+    # the RMS of -K_n (x(n) - x_pred(n)) on the best trial so far (first of equals) if it ran a
+    # law, at most twice the limit it ran with; the larger of that and the trust region's share
     plant = FeedbackLinearPlant(disturbance=0.02, seed=4)
     reference = smooth_reference(50, [0.3, -0.2], plant.c @ plant.x0)
     learner = AIMOLE(reference, plant.c, 0.05, feedback=True)
@@ -284,15 +287,18 @@ def test_the_learner_bounds_the_correction_by_the_best_trials_measured_deviation
         u, law = learner.next_input(), learner.feedback_law
         x = plant.run_trial(u, feedback=law)
         if law is not None:
-            records[learner.num_trials] = measured_bound(demanded_correction(law, x),
-                                                         law.correction_limit)
+            demand = np.array([-law.gains[n] @ (x[n] - law.states[n])
+                               for n in range(u.shape[0])])
+            records[learner.num_trials] = np.minimum(3.0 * np.sqrt((demand**2).mean(axis=0)),
+                                                     2.0 * law.correction_limit)
         learner.observe(plant.last_applied_input, x)
         problem = LearningProblem(learner.reference, learner.output_matrix, learner.input_limits,
                                   learner.noise_std, learner.seed)
         if learner.feedback_law is not None:
-            expected = correction_bound(learner.rule.feedback_bound(problem),
-                                        best_trial_bound(records, learner.normalized_errors))
+            trust = learner.rule.feedback_bound(problem)
+            best = int(np.argmin(learner.normalized_errors))
+            expected = np.maximum(trust, records[best]) if best in records else trust
             np.testing.assert_allclose(learner.feedback_law.correction_limit, expected)
             # the disturbance needs more than the trust region lets through (early on)
-            raised += bool(np.any(expected > learner.rule.feedback_bound(problem)))
+            raised += bool(np.any(expected > trust))
     assert records and learner.feedback_law is not None and raised > 0
