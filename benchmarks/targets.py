@@ -10,7 +10,8 @@ The targets (default mode, 15 trials, probes counted):
 
 1. ``eps <= 0.2`` by trial 5, ``<= 0.02`` by trial 10, ``<= 0.005`` by trial 15, on every seed;
 2. tip RMS ``<= 0.1`` mm and tip maximum ``<= 0.5`` mm at trial 15, on every seed;
-3. no wild trial (``eps > 1.5``) and no stall (:func:`stall_windows`) on any seed;
+3. no wild trial (``eps > 1.5``, or a trial that leaves the joint range the rig's trial manager
+   keeps trials in, where a rig aborts it) and no stall (:func:`stall_windows`) on any seed;
 4. better than the tuned PD-type ILC at trials 10 and 15 in ``eps`` and tip RMS, and than PD
    feedback (compared on the medians over seeds).
 
@@ -161,6 +162,8 @@ def run_figures(run: Mapping) -> dict:
                        tip_rms15=run.get("tip_rms_mm") if len(eps) in (1, FINAL_TRIAL) else None,
                        tip_max15=run.get("tip_max_mm") if len(eps) in (1, FINAL_TRIAL) else None)
     figures["wild"] = wild_trials(eps) if learning else "missing"
+    exits = run.get("range_exit_per_trial")
+    figures["range_exits"] = "missing" if exits is None else int(sum(map(bool, exits)))
     figures["stalls"] = (stall_windows(eps, floor) if learning and floor is not None
                          else "missing")
     return figures
@@ -191,7 +194,7 @@ COLUMNS = (("to_0.2", "trials to eps<=0.2"), ("to_0.02", "trials to eps<=0.02"),
            ("eps15", "eps@15"), ("to_tip_rms", "trials to tip RMS<=0.1 mm"),
            ("to_tip_max", "trials to tip max<=0.5 mm"), ("tip_rms15", "tip RMS mm @15"),
            ("tip_max15", "tip max mm @15"), ("wild", "wild trials (eps>1.5)"),
-           ("stalls", "stalled windows"))
+           ("range_exits", "trials a rig aborts (joint range)"), ("stalls", "stalled windows"))
 
 
 def group_runs(results: Mapping, group_of: Callable[[str, str], str]) -> dict:
@@ -283,11 +286,17 @@ def verdicts(runs: list, baselines: Mapping[str, list]) -> dict:
     if any(isinstance(f["stalls"], str) for f in figures):
         result[3] = (None, "noise floor not recorded")
     else:
+        # a trial that leaves the rig's joint range is aborted there: wild, whatever its eps
+        exits = [0 if isinstance(f["range_exits"], str) else f["range_exits"] for f in figures]
         wild = sum(f["wild"] for f in figures)
         stalls = sum(f["stalls"] for f in figures)
-        clean = sum(f["wild"] == 0 and f["stalls"] == 0 for f in figures)
-        result[3] = (wild == 0 and stalls == 0,
-                     f"{clean}/{n} seeds clean; {wild} wild trials, {stalls} stalled windows")
+        clean = sum(f["wild"] == 0 and f["stalls"] == 0 and e == 0 for f, e in zip(figures, exits))
+        unrecorded = sum(isinstance(f["range_exits"], str) for f in figures)
+        result[3] = (wild == 0 and stalls == 0 and sum(exits) == 0,
+                     f"{clean}/{n} seeds clean; {wild} wild trials, {sum(exits)} trials outside "
+                     f"the rig's joint range" + (f" ({unrecorded} runs without that record)"
+                                                 if unrecorded else "")
+                     + f", {stalls} stalled windows")
 
     comparisons, missing = [], []
     for name, keys in ((PD_ILC, ("eps10", "eps15", "tip_rms10", "tip_rms15")),

@@ -18,6 +18,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 import plant_family as family  # noqa: E402
+import yaml  # noqa: E402
+from trial_records import RIG_PARAMETERS, rig_joint_range, trial_records  # noqa: E402
 from sim_scara import HOME_POSE, ScaraParams, reference_torques  # noqa: E402
 from targets import (first_trial, group_runs, median_worst, noise_floor, run_figures,  # noqa: E402
                      stall_windows, targets_table, value_at, verdict_table, verdicts,
@@ -249,6 +251,27 @@ def test_verdicts_pass_and_fail():
     # without per-trial tip errors or noise floor, targets 2 and 3 cannot be judged
     bare = [{"eps": GOOD_EPS}]
     assert verdicts(bare, baselines)[2][0] is None and verdicts(bare, baselines)[3][0] is None
+
+
+def test_a_trial_outside_the_rigs_joint_range_is_recorded_and_fails_target_3():
+    low, high = rig_joint_range()
+    manager = yaml.safe_load(RIG_PARAMETERS.read_text())["trial_manager"]["ros__parameters"]
+    assert low.tolist() == manager["joint_lower_limits"] and high.tolist() == manager["joint_upper_limits"]
+    params = ScaraParams()
+    reference = np.tile(np.asarray(HOME_POSE), (20, 1))
+    inside, outside = reference.copy(), reference.copy()
+    outside[7, 0] = high[0] + 1e-3  # one sample of joint 1 just beyond the range
+    records = trial_records([inside, outside, inside], reference, params, np.full(4, 1e-4), 1.0)
+    assert records["range_exit_per_trial"] == [False, True, False]
+    good = [_run(GOOD_EPS, GOOD_RMS, GOOD_MAX, floor=0.001) for _ in range(3)]
+    baselines = {}
+    for run in good:
+        run["range_exit_per_trial"] = [False] * len(GOOD_EPS)
+    assert verdicts(good, baselines)[3][0] is True
+    good[1]["range_exit_per_trial"][3] = True  # eps 0.07 there: not wild by eps, aborted on a rig
+    assert run_figures(good[1])["range_exits"] == 1
+    verdict = verdicts(good, baselines)[3]
+    assert verdict[0] is False and "1 trials outside the rig's joint range" in verdict[1]
 
 
 def test_tables_render():
