@@ -64,7 +64,8 @@ from scara_task import reference_motions, tip_distance_mm  # noqa: E402
 from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams  # noqa: E402
 from sim_scara.measurement import DEFAULT_ANGLE_NOISE  # noqa: E402
 from family_baselines import FAMILY_METHODS, tune_family  # noqa: E402
-from plant_family import REFERENCE_NAME, family_group, held_out_members  # noqa: E402
+from plant_family import (REFERENCE_NAME, family_group, held_out_members,  # noqa: E402
+                          tuning_members)
 from targets import group_runs, targets_table, verdict_table  # noqa: E402
 from trial_records import trial_records  # noqa: E402
 
@@ -219,7 +220,7 @@ def run_aimole(variant: Variant, reference_name: str, seed: int, mode: str | Non
         record = {"trial": trial + 1, "phase": phase, "saturated_samples": arm.saturation_count,
                   "u_peak": np.abs(applied).max(0).tolist(), "error_norm": error_norm}
         if feedback:
-            tip = tip_errors_mm(outputs[-1], reference, variant.params)
+            tip = tip_distance_mm(reference, outputs[-1], variant.params)
             record.update(tip_rms_mm=float(np.sqrt(np.mean(tip**2))), tip_max_mm=float(tip.max()),
                           feedback_refusal=learner.feedback_refusal if phase == "learning" else None)
             if law is not None:
@@ -525,7 +526,7 @@ CORE_AT_IMPORT = core_fingerprint()
 def main(argv=None) -> int:
     """Command-line entry point."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--seeds", type=int, default=5, help="number of seeds per reference (5)")
+    parser.add_argument("--seeds", type=int, default=5, help="number of seeds per reference (5); 0: no runs, tables from --merge only")
     parser.add_argument("--first-seed", type=int, default=0, help="seeds first..first+S-1 (0)")
     parser.add_argument("--references", nargs="+", default=None,
                         choices=list(reference_motions(SAMPLE_TIME)), help="default: all three")
@@ -554,6 +555,9 @@ def main(argv=None) -> int:
                              "baselines tuned on tuning members only (family_baselines.py)")
     parser.add_argument("--members", type=int, default=10,
                         help="with --family: held-out members 1000..1000+K-1 (10)")
+    parser.add_argument("--tuning-members", action="store_true",
+                        help="with --family: the tuning members 0..K-1 instead (exploring design "
+                             "constants; never report these)")
     parser.add_argument("--targets", action="store_true",
                         help="print the targets table of issue 10 for every run in the tables")
     args = parser.parse_args(argv)
@@ -567,7 +571,8 @@ def main(argv=None) -> int:
             parser.error(f"no variant among {[v.name for v in variants()[1:]]}")
         methods = ["aimole"]
     elif args.family:
-        chosen, references = held_out_members(args.members), [REFERENCE_NAME]
+        pick = tuning_members if args.tuning_members else held_out_members
+        chosen, references = pick(args.members), [REFERENCE_NAME]
         methods = args.methods or list(FAMILY_METHODS)
     elif args.disturbances:
         chosen = [v for v in disturbance_variants() if args.variants is None or v.name in args.variants]
@@ -577,6 +582,8 @@ def main(argv=None) -> int:
     else:
         chosen, methods = variants()[:1], args.methods or list(METHODS)
     seeds = range(args.first_seed, args.first_seed + args.seeds)
+    # --seeds 0 runs nothing (tables from --merge only), with --family too
+    runs_wanted = args.seeds > 0
     if args.family:
         seeds = [member.seed for member in chosen]  # each member runs on its own seed
     args.output.mkdir(parents=True, exist_ok=True)
@@ -593,9 +600,10 @@ def main(argv=None) -> int:
     if args.family:
         for member in chosen:
             print(member.describe(), flush=True)
-        tuned.update(tune_family(chosen, methods, tuned, args.workers))
-        print(f"[{time.perf_counter() - start:6.0f} s] family baselines tuned", flush=True)
-    results = run_all(chosen, references, methods, seeds, args.workers, tuned)
+        if runs_wanted:
+            tuned.update(tune_family(chosen, methods, tuned, args.workers))
+            print(f"[{time.perf_counter() - start:6.0f} s] family baselines tuned", flush=True)
+    results = run_all(chosen, references, methods, seeds, args.workers, tuned) if runs_wanted else {}
     elapsed = time.perf_counter() - start
     new_keys = set(results)
     results = {**merged, **results}
