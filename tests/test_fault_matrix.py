@@ -88,6 +88,23 @@ def _tolerant_parameter_file(run_dir: Path) -> Path:
     return path
 
 
+def _start_realtime_rig(nodes: NodeProcesses, bag_dir: Path, watchdog: bool = False,
+                        stale_state_limit: int = LOADED_STALE_LIMIT) -> tuple:
+    """Recorder, realtime simulator, learner, optionally the watchdog, and a trial manager
+    running 3 realtime trials of workspace_sweep (2 s), started directly as the launch file
+    does; returns the (simulator, learner) processes."""
+    nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
+    sim = nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="realtime")
+    learner = nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
+    if watchdog:
+        nodes.start_node("watchdog", "aimole_ros.watchdog_node")
+    nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                     references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
+                     timing="realtime", recorder_node="recorder",
+                     stale_state_limit=stale_state_limit)
+    return sim, learner
+
+
 def _start_experiment(run_dir: Path, *arguments: str) -> subprocess.Popen:
     if "realtime" in arguments:  # not what the tests below are about (see LOADED_STALE_LIMIT)
         arguments = ("--params-file", str(_tolerant_parameter_file(run_dir)), *arguments)
@@ -176,14 +193,8 @@ def test_simulator_killed_mid_trial_realtime_aborts_on_the_stale_state(tmp_path)
     bag_dir = tmp_path / "bag"
     with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
         commands = Commands(probe)
-        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
-        sim = nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="realtime")
-        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
-        nodes.start_node("watchdog", "aimole_ros.watchdog_node")
-        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
-                         references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
-                         timing="realtime", recorder_node="recorder",
-                         stale_state_limit=STALE_TEST_LIMIT)
+        sim, _ = _start_realtime_rig(nodes, bag_dir, watchdog=True,
+                                     stale_state_limit=STALE_TEST_LIMIT)
         assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
         killed_at = time.monotonic()
         sim.send_signal(signal.SIGKILL)
@@ -215,13 +226,7 @@ def test_foreign_publisher_on_the_command_topic_aborts_the_trial_naming_it(tmp_p
     bag_dir = tmp_path / "bag"
     with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe, Probe("intruder") as intruder:
         commands = Commands(probe)
-        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
-        nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="realtime")
-        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
-        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
-                         references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
-                         timing="realtime", recorder_node="recorder",
-                         stale_state_limit=LOADED_STALE_LIMIT)
+        _start_realtime_rig(nodes, bag_dir)
         assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
         # a second node that commands [1e6, 1e6] N m: ten commands, one per joint state it sees
         foreign = intruder.publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
@@ -323,13 +328,7 @@ def test_a_stalled_learner_recovers_or_the_trial_manager_fails_fast(tmp_path, st
         commands = Commands(probe)
         results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
         inputs = probe.record(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_READER_QOS)
-        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
-        nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="realtime")
-        learner = nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
-        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
-                         references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
-                         timing="realtime", recorder_node="recorder",
-                         stale_state_limit=LOADED_STALE_LIMIT)
+        _, learner = _start_realtime_rig(nodes, bag_dir)
         # stopped once trial 0 runs (2 s in realtime: the probe hears it in time, and the
         # learner cannot have the next input ready before trial 0's result)
         assert probe.spin_until(lambda: commands.received, 60.0), nodes.log("trial_manager")
@@ -549,13 +548,7 @@ def test_a_non_finite_joint_state_mid_trial_aborts_at_zero_torque(tmp_path):
     bag_dir = tmp_path / "bag"
     with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe, Probe("nan_driver") as driver:
         commands = Commands(probe)
-        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
-        nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="realtime")
-        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
-        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
-                         references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
-                         timing="realtime", recorder_node="recorder",
-                         stale_state_limit=LOADED_STALE_LIMIT)
+        _start_realtime_rig(nodes, bag_dir)
         assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
         nan_states = driver.publisher(JointState, topics.JOINT_STATES, topics.STREAM_QOS)
         sent: list[float] = []

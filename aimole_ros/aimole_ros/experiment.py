@@ -36,9 +36,8 @@ from scara_task import REFERENCE_NAMES
 from aimole_ros import motion_files, topics
 from aimole_ros.conversions import PHASE_CODES, Reference, reference_to_msg
 from aimole_ros.domain import OtherExperiment
-from aimole_ros.rig import (NODES, STARTUP_TIMEOUT_S, ExperimentSettings, NodeFailed,  # noqa: F401
-                            NodeProcesses, Rig, default_parameter_file, experiment_environment,
-                            write_report_into)
+from aimole_ros.rig import (STARTUP_TIMEOUT_S, ExperimentSettings, NodeFailed,  # noqa: F401
+                            NodeProcesses, Rig, experiment_environment, write_report_into)
 from aimole_ros.serve import EXIT_INTERRUPTED, EXIT_OTHER_EXPERIMENT
 
 _PHASE_NAMES = {code: name for name, code in PHASE_CODES.items()}
