@@ -146,7 +146,6 @@ class TrialManagerNode(LifecycleNode):
         self.progress: dict[int, LearningProgress] = {}  # by trial index, of the motion
         self._reference: Reference | None = None  # the motion being learned
         self._motion_trials = 0
-        self._first_index = 0  # the motion's first trial (a resumed run starts later)
         self._awaiting_first = True
         self._experiment_id = values["experiment_id"]
         self._learner_node = values["learner_node"]
@@ -374,7 +373,7 @@ class TrialManagerNode(LifecycleNode):
     def learn(self, reference: Reference, trials: int, first: int = 0) -> range:
         """Start learning ``reference`` (published for the learner); return its trial indices,
         ``first .. trials - 1``."""
-        self._reference, self._motion_trials, self._first_index = reference, trials, first
+        self._reference, self._motion_trials = reference, trials
         self._next_trial = first
         self._inputs.clear()
         self._awaiting_first = True
