@@ -380,7 +380,8 @@ def _wait_for_line(process: subprocess.Popen, text: str, timeout: float) -> list
 
 def test_a_second_experiment_in_the_same_domain_refuses_to_start(tmp_path):
     first_dir, second_dir = tmp_path / "first", tmp_path / "second"
-    first = _start_experiment(first_dir, "--trials", "60", "--duration", "0.5")
+    # a budget it cannot finish while the test runs: it ends by the test's SIGINT only
+    first = _start_experiment(first_dir, "--trials", "100000", "--duration", "0.5")
     try:
         seen = _wait_for_line(first, "trial 1:", 120.0)
         second = _start_experiment(second_dir, "--trials", "3", "--duration", "0.5")

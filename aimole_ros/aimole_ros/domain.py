@@ -3,7 +3,10 @@
 Two experiments in one domain would drive each other's arm and mix each other's bags. Before
 ``aimole experiment`` starts a node it looks at the graph for nodes with the names of an
 experiment's nodes (the graph needs a moment to show nodes that are already running, and a killed
-node stays on it until DDS's participant lease, about 20 s, runs out).
+node stays on it until DDS's participant lease, about 20 s, runs out). A running experiment's
+recorder asserts its liveliness on :data:`~aimole_ros.topics.RECORDER_ALIVE`: once it has been
+alive for longer than its lease, the nodes on the graph are live, not a killed process's ghosts,
+and the refusal need not wait for them to leave.
 """
 
 from __future__ import annotations
@@ -14,6 +17,10 @@ from typing import Callable, Iterable
 from rclpy.executors import Executor
 from rclpy.node import Node
 
+from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
+from std_msgs.msg import Empty
+
+from aimole_ros import topics
 from aimole_ros.guard import node_path
 
 
@@ -46,7 +53,9 @@ def refuse_if_other_experiment(node: Node, executor: Executor, names: Iterable[s
     """Raise :class:`OtherExperiment` if an experiment's nodes are on the graph.
 
     The graph is watched for ``discovery_s``; nodes seen are given up to ``ghost_s`` to leave it,
-    because a killed process stays on the graph until DDS's participant lease runs out.
+    because a killed process stays on the graph until DDS's participant lease runs out, unless a
+    recorder's heartbeat stays alive for two of its leases meanwhile: then they are live and the
+    refusal is immediate.
 
     Parameters
     ----------
@@ -65,13 +74,28 @@ def refuse_if_other_experiment(node: Node, executor: Executor, names: Iterable[s
     """
     names = list(names)
     started = time.monotonic()
+    alive_since: list[float | None] = [None]  # when the recorder heartbeat was last seen come alive
+
+    def on_liveliness(info: QoSLivelinessChangedInfo) -> None:
+        alive_since[0] = (alive_since[0] or time.monotonic()) if info.alive_count > 0 else None
+
+    # a ghost's writer may count as alive from the match until its lease runs out, never longer
+    proven_alive_s = 2.0 * topics.RECORDER_LEASE_S
+    heartbeat = node.create_subscription(
+        Empty, topics.RECORDER_ALIVE, lambda _: None, topics.RECORDER_ALIVE_QOS,
+        event_callbacks=SubscriptionEventCallbacks(liveliness=on_liveliness))
     found: list[str] = []
-    while not stop():
-        found = experiment_nodes(node.get_node_names_and_namespaces(), names)
-        waited = time.monotonic() - started
-        if (not found and waited >= discovery_s) or waited >= ghost_s:
-            break
-        executor.spin_once(timeout_sec=0.1)
+    try:
+        while not stop():
+            found = experiment_nodes(node.get_node_names_and_namespaces(), names)
+            now = time.monotonic()
+            live = alive_since[0] is not None and now - alive_since[0] >= proven_alive_s
+            waited = now - started
+            if (not found and waited >= discovery_s) or (found and live) or waited >= ghost_s:
+                break
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        node.destroy_subscription(heartbeat)
     if found and not stop():
         raise OtherExperiment(f"another experiment runs in ROS domain {node.context.get_domain_id()} "
                               f"({', '.join(found)} on the graph): set another ROS_DOMAIN_ID")
