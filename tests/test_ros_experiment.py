@@ -16,11 +16,13 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from rosbags.highlevel import AnyReader
 
 from aimole_ros.experiment import experiment_environment
+from scara_task import forward_kinematics
 
 REFERENCES = ("fast_small_circles", "reach_and_inject")
 TRIALS = 4
@@ -62,13 +64,20 @@ def test_help_lists_the_subcommands_and_options():
         assert option in experiment.stdout
 
 
-@pytest.mark.timeout(300)
-def test_short_experiment_learns_and_writes_the_run_folder(tmp_path):
-    run_dir = tmp_path / "run"
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    """A short experiment that learns (probe, then updates), as a user runs it."""
+    run_dir = tmp_path_factory.mktemp("short") / "run"
     completed = _aimole(
         "experiment", "--references", *REFERENCES, "--trials", str(TRIALS), "--duration", DURATION,
         "--output", str(run_dir), timeout=280,
     )
+    return run_dir, completed
+
+
+@pytest.mark.timeout(300)
+def test_short_experiment_learns_and_writes_the_run_folder(short_run):
+    run_dir, completed = short_run
     assert completed.returncode == 0, completed.stdout + completed.stderr
     assert str(run_dir.resolve()) in completed.stdout  # the folder is printed
     for name in REFERENCES:  # progress is shown per trial as it happens
@@ -98,6 +107,61 @@ def test_short_experiment_learns_and_writes_the_run_folder(tmp_path):
     assert counts["/aimole/progress"] == TRIALS * len(REFERENCES)
     assert counts["/aimole/input_trajectory"] == TRIALS * len(REFERENCES)
     assert counts["/aimole/reference"] == len(REFERENCES)
+
+
+def _recorded(run_dir: Path) -> tuple[dict, dict]:
+    """From the bag, per reference name: the reference message, and its trial results by index."""
+    references, results = {}, {}
+    with AnyReader([run_dir / "bag"]) as reader:
+        for connection, _, raw in reader.messages():
+            msg = reader.deserialize(raw, connection.msgtype)
+            if connection.topic == "/aimole/reference":
+                references[msg.header.frame_id] = msg  # the name travels in frame_id
+            elif connection.topic == "/aimole/trial_result":
+                results.setdefault(msg.reference_name, {})[msg.trial_index] = msg
+    return references, results
+
+
+@pytest.mark.timeout(300)
+def test_the_summary_is_what_the_bags_trial_results_give(short_run):
+    """Normalised error and needle-tip error recomputed here from the recorded reference and
+    states (numpy and the arm's forward kinematics), against ``summary.json``."""
+    run_dir, completed = short_run
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    summary = json.loads((run_dir / "summary.json").read_text())
+    references, results = _recorded(run_dir)
+    assert sorted(references) == sorted(results) == sorted(REFERENCES)
+    for name in REFERENCES:
+        reference = references[name]
+        joints = list(reference.joint_names)
+        target = np.array([point.positions for point in reference.points])
+        errors, rms, peak = [], [], []
+        for index in range(TRIALS):
+            trial = results[name][index]
+            names = list(trial.state_names)
+            states = np.asarray(trial.states).reshape(len(target) + 1, len(names))
+            measured = states[1:, [names.index(f"{joint}_position") for joint in joints]]
+            errors.append(np.linalg.norm(target - measured))
+            tip = np.linalg.norm(forward_kinematics(measured) - forward_kinematics(target), axis=1)
+            rms.append(1e3 * np.sqrt(np.mean(tip**2)))
+            peak.append(1e3 * tip.max())
+        np.testing.assert_allclose(summary[name]["normalized_errors"], np.array(errors) / errors[0],
+                                   rtol=1e-12)
+        np.testing.assert_allclose(summary[name]["tip_rms_mm"], rms, rtol=1e-9)
+        np.testing.assert_allclose(summary[name]["tip_max_mm"], peak, rtol=1e-9)
+
+
+@pytest.mark.timeout(300)
+def test_the_bag_of_a_learning_run_verifies(short_run):
+    """``aimole replay --verify`` re-runs the learner offline on the bag the nodes recorded and
+    gets every input the learner node sent."""
+    run_dir, completed = short_run
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    replay = _aimole("replay", str(run_dir / "bag"), "--verify", "--output", str(run_dir / "replay"),
+                     timeout=280)
+    assert replay.returncode == 0, replay.stdout + replay.stderr
+    for name in REFERENCES:
+        assert f"verify {name}: PASS {TRIALS} inputs compared" in replay.stdout, replay.stdout
 
 
 def _parameter_file_with(tmp_path: Path, **trial_manager: float) -> Path:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from aimole_core import AIMOLE
+from aimole_core.rollout import rollout
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from scara_task import forward_kinematics, reference_motions
 from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams
@@ -30,6 +31,7 @@ from aimole_ros.conversions import (
     trial_result_to_msg,
 )
 from ros_harness import (
+    COUNT,
     DURATION,
     LOADED_STALE_LIMIT,
     JOINTS,
@@ -58,16 +60,23 @@ def _trial(reference: Reference, index: int, inputs: np.ndarray) -> TrialData:
     )
 
 
+def _learner_topics(probe: Probe):
+    """The probe as the learner node's counterpart: (inputs, progress, reference and result
+    publishers), both publishers matched."""
+    inputs = probe.record(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_QOS)
+    progress = probe.record(LearningProgress, topics.PROGRESS, topics.PROGRESS_QOS)
+    reference_pub = probe.publisher(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
+    result_pub = probe.publisher(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
+    wait_for_subscriber(probe, reference_pub)
+    wait_for_subscriber(probe, result_pub)
+    return inputs, progress, reference_pub, result_pub
+
+
 def test_learner_node_answers_like_aimole_offline(tmp_path):
     with NodeProcesses(tmp_path) as nodes, Probe() as probe:
         nodes.start_node("learner", "aimole_ros.learner_node", seed=3)
-        inputs = probe.record(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_QOS)
-        progress = probe.record(LearningProgress, topics.PROGRESS, topics.PROGRESS_QOS)
         configs = probe.record(String, topics.LEARNER_CONFIG, topics.LATCHED_QOS)
-        reference_pub = probe.publisher(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
-        result_pub = probe.publisher(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
-        wait_for_subscriber(probe, reference_pub)
-        wait_for_subscriber(probe, result_pub)
+        inputs, progress, reference_pub, result_pub = _learner_topics(probe)
 
         reference = _reference("sweep_a")
         reference_pub.publish(reference_to_msg(reference))
@@ -111,6 +120,97 @@ def test_learner_node_answers_like_aimole_offline(tmp_path):
         assert (fresh.reference_name, fresh.trial_index) == ("circles_b", 0)
         np.testing.assert_array_equal(fresh.inputs, _offline_learner(circles, seed=3).next_input())
         assert nodes.processes["learner"].poll() is None
+
+
+def _sent_input(probe: Probe, nodes: NodeProcesses, inputs: list, index: int) -> np.ndarray:
+    """The learner node's input for trial ``index``, once it arrived."""
+    assert probe.spin_until(lambda: len(inputs) > index, 60.0), nodes.log("learner")
+    sent = input_trajectory_from_msg(inputs[index], JOINTS)
+    assert sent.trial_index == index
+    return np.asarray(sent.inputs)
+
+
+LEARNING_TRIALS = 5  # one probe, then four updates
+
+
+def test_learner_node_skips_an_aborted_trial_like_an_offline_aimole_that_never_saw_it(tmp_path):
+    aborted_index = 2  # a learning trial: the step from it would differ
+    with NodeProcesses(tmp_path) as nodes, Probe() as probe:
+        nodes.start_node("learner", "aimole_ros.learner_node", seed=3)
+        inputs, progress, reference_pub, result_pub = _learner_topics(probe)
+        reference = _reference("sweep_a")
+        reference_pub.publish(reference_to_msg(reference))
+        offline = _offline_learner(reference, seed=3)
+        for index in range(LEARNING_TRIALS):
+            sent = _sent_input(probe, nodes, inputs, index)
+            np.testing.assert_array_equal(sent, offline.next_input())
+            if index == aborted_index:  # first a run of this input that the trial manager cut
+                cut = arm_trial(index + 100, reference.name, sent)  # other noise than the rerun's
+                result_pub.publish(trial_result_to_msg(TrialData(
+                    index, reference.name, SAMPLE_TIME, JOINTS, cut.inputs, STATES, cut.states,
+                    aborted=True, abort_reason="tracking error (test); padded with the last state")))
+                assert probe.spin_until(lambda: "not learning from it" in nodes.log("learner"), 30.0), \
+                    nodes.log("learner")
+                assert len(inputs) == index + 1 and len(progress) == index  # it answered nothing
+            trial = arm_trial(index, reference.name, sent)
+            result_pub.publish(trial_result_to_msg(trial))
+            offline.observe(sent, trial_result_from_msg(trial_result_to_msg(trial), JOINTS, STATES).states)
+        assert probe.spin_until(lambda: len(progress) >= LEARNING_TRIALS, 60.0), nodes.log("learner")
+        assert [m.trial_index for m in progress] == list(range(LEARNING_TRIALS))
+        assert [m.normalized_error for m in progress] == offline.normalized_errors
+        np.testing.assert_array_equal(_sent_input(probe, nodes, inputs, LEARNING_TRIALS), offline.next_input())
+        assert offline.phase == "learning" and nodes.processes["learner"].poll() is None
+
+
+def _finite_difference_operator(model, x0: np.ndarray, u: np.ndarray, step: float = 1e-4) -> np.ndarray:
+    """``P = d y_hat / d u`` of the model's open-loop roll-out by central differences (one batch),
+    rows and columns in time-major order (sample, output) and (sample, input).
+
+    The roll-out rounds at about 1e-11 relative (aimole_core.rollout), so a 1e-6 N m step would
+    leave 1e-5 of noise in ``P``; 1e-4 N m keeps both rounding and truncation below 1e-6 here."""
+    count, num_inputs = u.shape
+    directions = np.eye(count * num_inputs).reshape(-1, count, num_inputs)
+    batch = np.concatenate([u + step * directions, u - step * directions])
+    states = rollout(model, x0, batch)[0]
+    outputs = states[:, 1:] @ OUTPUT_MATRIX.T
+    half = len(directions)
+    return ((outputs[:half] - outputs[half:]) / (2 * step)).reshape(half, -1).T
+
+
+def _block_norm_weights(p: np.ndarray, num_outputs: int, num_inputs: int) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's autonomous weights from dense block rows and columns of ``P``."""
+    w = np.array([1.0 / np.linalg.norm(p[o::num_outputs], 2) for o in range(num_outputs)])
+    s = np.array([np.linalg.norm(p[:, r::num_inputs], 2) for r in range(num_inputs)])
+    return w, s
+
+
+def test_learner_node_in_paper_mode_takes_the_closed_form_norm_optimal_step(tmp_path):
+    with NodeProcesses(tmp_path) as nodes, Probe() as probe:
+        nodes.start_node("learner", "aimole_ros.learner_node", seed=3, mode="paper")
+        inputs, progress, reference_pub, result_pub = _learner_topics(probe)
+        reference = _reference("sweep_a")
+        reference_pub.publish(reference_to_msg(reference))
+        offline = AIMOLE(reference.positions, OUTPUT_MATRIX, SAMPLE_TIME, input_limits=(-LIMITS, LIMITS),
+                         mode="paper", seed=3)
+        steps = 0
+        for index in range(LEARNING_TRIALS):
+            sent = _sent_input(probe, nodes, inputs, index)
+            trial = arm_trial(index, reference.name, sent)
+            states = trial_result_from_msg(trial_result_to_msg(trial), JOINTS, STATES).states
+            result_pub.publish(trial_result_to_msg(trial))
+            offline.observe(sent, states)  # the model the node fits from the same trials
+            if offline.phase != "learning" or offline.last_report.constrained:
+                continue
+            # u_(j+1) = u_j + (P^T W P + S)^-1 P^T W e_j: lambda 1, P of the model's roll-out
+            p = _finite_difference_operator(offline.model, states[0], sent)
+            w, s = _block_norm_weights(p, 2, 2)
+            big_w, big_s = np.kron(np.eye(COUNT), np.diag(w)), np.kron(np.eye(COUNT), np.diag(s))
+            error = (reference.positions - states[1:] @ OUTPUT_MATRIX.T).ravel()
+            step = np.linalg.solve(p.T @ big_w @ p + big_s, p.T @ big_w @ error).reshape(COUNT, 2)
+            np.testing.assert_allclose(_sent_input(probe, nodes, inputs, index + 1), sent + step,
+                                       rtol=0, atol=1e-4 * np.abs(step).max())
+            steps += 1
+        assert steps >= 2, "the closed form was compared on fewer than two unconstrained steps"
 
 
 def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", laws=None, refused=None,
