@@ -119,7 +119,8 @@ def test_execute_refuses_a_motion_that_was_not_learned(learned_run, tmp_path):
 
 def test_resume_gives_the_same_next_input_as_an_uninterrupted_run(files, learned_run, tmp_path):
     """A run of the wave stopped after 2 trials, resumed: its input for trial 3 is the one the
-    uninterrupted run (same seed) sent for trial 3."""
+    uninterrupted run (same seed) sent for trial 3; that run resumed again: its input for trial
+    4 is the one learned from the trials of both parts."""
     run_dir, _ = learned_run
     stopped, resumed = tmp_path / "stopped", tmp_path / "resumed"
     done = run_aimole("experiment", "--reference", str(files["wave"]), "--trials", "2",
@@ -145,6 +146,25 @@ def test_resume_gives_the_same_next_input_as_an_uninterrupted_run(files, learned
     assert deviation <= DEFAULT_TOLERANCE, deviation
     # and it is not the input of an earlier trial: the learner did continue
     assert np.max(np.abs(first.inputs - uninterrupted[1].inputs)) > 1e-3
+
+    # the resumed run resumed in turn: it learns on from the trials of both parts
+    again = tmp_path / "again"
+    done = run_aimole("experiment", "--resume", str(resumed), "--trials", "4", "--output",
+                      str(again), timeout=200)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "resuming wave at trial 4" in done.stdout
+    assert (again / "resumed_from").read_text().strip() == str(resumed.resolve())
+    record = RecordedExperiment.from_bag(again / "bag").references["wave"]
+    assert [trial.trial_index for trial in record.trials] == [3]
+    # the simulator restarts with every run (its noise too): the truth is an AIMOLE that
+    # observes the trials as the two earlier parts recorded them
+    parts = [RecordedExperiment.from_bag(run / "bag") for run in (stopped, resumed)]
+    learner = parts[0].config.learner(record.reference.positions, record.reference.sample_time)
+    for trial in [t for part in parts for t in part.references["wave"].trials]:
+        learner.observe(np.array(trial.inputs), np.array(trial.states))
+    assert learner.num_trials == 3
+    deviation = np.max(np.abs(record.inputs[0].inputs - learner.next_input()))
+    assert record.inputs[0].trial_index == 3 and deviation <= DEFAULT_TOLERANCE, deviation
 
 
 def test_the_commands_are_listed_with_their_options():

@@ -45,33 +45,6 @@ _PHASE_NAMES = {code: name for name, code in PHASE_CODES.items()}
 _WATCHDOG_WAIT_S = 10.0
 
 
-def experiment_motions(settings: ExperimentSettings) -> list[Reference]:
-    """The motions to learn: ``settings.references`` (built-in names, motion file paths), else
-    the parameter file's ``references``, checked as the trial manager checks them.
-
-    Joint names and limits are the trial manager's in the parameter file, the sample time too
-    unless ``settings.sample_time`` is set.
-
-    Parameters
-    ----------
-    settings : ExperimentSettings
-
-    Returns
-    -------
-    list of Reference
-
-    Raises
-    ------
-    ValueError
-        For an unknown motion name, a motion file that fails its checks or an unreadable
-        parameter file.
-    """
-    entries = list(settings.references or motion_files.trial_manager_values(
-        settings.parameter_file).get("references", REFERENCE_NAMES))
-    return motion_files.check_motions(entries, settings.parameter_file, settings.duration,
-                                      settings.sample_time)
-
-
 class ProgressTable:
     """Live table of the learner's progress, one row per trial."""
 
@@ -125,7 +98,9 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
         Where the live table goes (default: standard output).
     """
     console = console or Console()
-    motions = experiment_motions(settings)  # checked before anything starts
+    # checked as the trial manager checks them, before anything starts
+    motions = motion_files.check_motions(settings.references, settings.parameter_file,
+                                         settings.duration, settings.sample_time)
     started = time.monotonic()
     rig = Rig(settings)
     # the run folder keeps the motion files; a trial manager running them reads these copies

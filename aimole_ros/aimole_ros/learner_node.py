@@ -22,8 +22,8 @@ finite values, the reference name and the trial index (must be the next one expe
 message is answered with a logged error; the learner is not updated and the node keeps running.
 Aborted trials are logged and not learned from.
 
-With ``resume_bag`` set (``aimole experiment --resume``), a reference recorded in that bag
-continues from its recorded trials (:func:`aimole_ros.resume.resumed_learner`): the first input
+With ``resume_bags`` set (``aimole experiment --resume``: the bags of a run and of the runs that
+resumed it, oldest first), a reference recorded in them continues from its recorded trials (:func:`aimole_ros.resume.resumed_learner`): the first input
 is the one the learner would have sent after the last of them, for the trial that follows.
 """
 
@@ -65,8 +65,9 @@ PARAMETERS = (
           "input (AIMOLE(feedback=True)); learned from the applied torques"),
     Param("trials_per_reference", 0, "observed trials after which a reference is done (no "
           "further input); 0 for no limit", 0),
-    Param("resume_bag", "", "bag of a run to continue: its references start from their "
-          "recorded trials (empty: every reference starts afresh)"),
+    Param("resume_bags", None, "bags of a run to continue, oldest first (a run, then the runs "
+          "that resumed it): its references start from their recorded trials (unset: every "
+          "reference starts afresh)", kind=Parameter.Type.STRING_ARRAY),
 )
 
 
@@ -137,12 +138,12 @@ class LearnerNode(Node):
         self._learner: AIMOLE | None = None
         self._pending_input: InputTrajectoryData | None = None
         self._resume = None
-        if values["resume_bag"]:
+        if values["resume_bags"]:
             from aimole_ros.recorded_experiment import RecordedExperiment  # rosbags: only here
 
-            self._resume = RecordedExperiment.from_bag(values["resume_bag"])
+            self._resume = RecordedExperiment.from_bags(list(values["resume_bags"]))
             if self._resume.config != self._config:
-                raise ValueError(f"resume_bag: recorded learner configuration "
+                raise ValueError(f"resume_bags: recorded learner configuration "
                                  f"{self._resume.config} differs from this one {self._config}")
 
         self._input_pub = self.create_publisher(InputTrajectory, topics.INPUT_TRAJECTORY,

@@ -100,14 +100,18 @@ def file_sample_time(paths: Sequence[str | os.PathLike[str]],
     return times.pop()
 
 
-def check_motions(entries: Sequence[str], parameter_file: str | os.PathLike[str],
+def check_motions(entries: Sequence[str] | None, parameter_file: str | os.PathLike[str],
                   duration: float = 0.0, sample_time: float = 0.0) -> list[Reference]:
     """The references the trial manager will build from ``entries``, with its checks.
 
+    Joint names and limits are the trial manager's in the parameter file, the sample time too
+    unless ``sample_time`` is given.
+
     Parameters
     ----------
-    entries : sequence of str
-        Built-in motion names and motion file paths (the ``references`` parameter).
+    entries : sequence of str or None
+        Built-in motion names and motion file paths (the ``references`` parameter); empty or
+        None for the parameter file's ``references`` (by default every built-in motion).
     parameter_file : str or os.PathLike
         The parameter file the trial manager starts with.
     duration : float
@@ -118,13 +122,16 @@ def check_motions(entries: Sequence[str], parameter_file: str | os.PathLike[str]
     Returns
     -------
     list of Reference
+        One per entry, in order, as the trial manager would publish them.
 
     Raises
     ------
     ValueError
-        With the reason (one line) if the trial manager would refuse them.
+        With the reason (one line) if the trial manager would refuse them, or if the parameter
+        file cannot be read.
     """
     values = trial_manager_values(parameter_file)
+    entries = list(entries or values["references"])
     joints = tuple(values["joint_names"])
     limits = SafetyLimits(joints, *(list(map(float, values[name])) for name in (
         "torque_limits", "joint_lower_limits", "joint_upper_limits")),
@@ -132,8 +139,7 @@ def check_motions(entries: Sequence[str], parameter_file: str | os.PathLike[str]
     step = sample_time if sample_time > 0.0 else float(values["sample_time"])
     if not (math.isfinite(step) and step > 0.0):
         raise ValueError(f"sample_time must be a positive number of seconds, got {step}")
-    return experiment_references(list(entries), step, duration, joints, limits,
-                                 planning_arm(values))
+    return experiment_references(entries, step, duration, joints, limits, planning_arm(values))
 
 
 def keep_motion_files(entries: Sequence[str], run_dir: str | os.PathLike[str]) -> list[str]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 from aimole_ros import topics
 from aimole_ros.bag import Bag
@@ -93,19 +93,41 @@ class RecordedExperiment:
         ValueError
             If the bag holds no AI-MOLE topic at all.
         """
-        bag = bag if isinstance(bag, Bag) else Bag(bag)
+        return cls.from_bags([bag])
+
+    @classmethod
+    def from_bags(cls, bags: Sequence[Bag | str | os.PathLike[str]]) -> "RecordedExperiment":
+        """Decode the bags of one experiment recorded in parts, oldest first (a run and the runs
+        that resumed it): each reference's trials and inputs follow on from part to part.
+
+        Raises
+        ------
+        ValueError
+            If there is no bag, a bag holds no AI-MOLE topic at all, or two parts were recorded
+            with different learner configurations.
+        """
+        if not bags:
+            raise ValueError("no bag to decode")
+        experiment = cls()
+        for bag in bags:
+            bag = bag if isinstance(bag, Bag) else Bag(bag)
+            before = experiment.config
+            experiment._read(bag)
+            if before is not None and experiment.config != before:
+                raise ValueError(f"{bag.path} was recorded with learner configuration "
+                                 f"{experiment.config}, the part before it with {before}")
+        return experiment
+
+    def _read(self, bag: Bag) -> None:
         wanted = (topics.LEARNER_CONFIG, topics.REFERENCE, topics.INPUT_TRAJECTORY,
                   topics.TRIAL_RESULT, topics.PROGRESS)
         if not set(wanted) & set(bag.topics):
             raise ValueError(f"{bag.path} holds none of the AI-MOLE topics {list(wanted)}")
-        experiment = cls()
         for raw, message in bag.messages(wanted):
             try:
-                experiment._add(raw.topic, message)
+                self._add(raw.topic, message)
             except MessageError as error:
-                experiment.rejected.append(
-                    f"{raw.topic} at {raw.log_time_ns * 1e-9:.3f} s: {error}")
-        return experiment
+                self.rejected.append(f"{raw.topic} at {raw.log_time_ns * 1e-9:.3f} s: {error}")
 
     def _add(self, topic: str, message: Any) -> None:
         names = self.joint_names

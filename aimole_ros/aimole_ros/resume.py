@@ -4,16 +4,20 @@ For every motion of the run (those in its bag, then the run's motion files not s
 the learner learned from its completed trials ``0 .. k-1`` (:func:`aimole_ros.replay.
 learnable_trials`); a motion with fewer than the trial budget is unfinished. The resumed
 experiment runs each unfinished motion from trial ``k`` on: the trial manager starts there
-(parameter ``first_trials``), and the learner, given the run's bag (parameter ``resume_bag``),
-rebuilds its ``AIMOLE`` from the recorded trials exactly as ``aimole replay --verify`` does
-(:func:`aimole_ros.replay.rebuild_learner`), so its first input is the one it would have sent
-after the last recorded trial. The learner's recorded mode and seed are kept; the resumed run
-is recorded in a run folder of its own, which cannot itself be resumed (its trials do not start
-at the first).
+(parameter ``first_trials``), and the learner, given the run's bags (parameter
+``resume_bags``), rebuilds its ``AIMOLE`` from the recorded trials exactly as
+``aimole replay --verify`` does (:func:`aimole_ros.replay.rebuild_learner`), so its first input
+is the one it would have sent after the last recorded trial. The learner's recorded mode and
+seed are kept. The resumed run is recorded in a run folder of its own, whose file
+:data:`aimole_ros.rig.RESUMED_FROM` names the run folder it continues; resuming it reads the
+whole chain of run folders, oldest first (:func:`run_parts`,
+:meth:`~aimole_ros.recorded_experiment.RecordedExperiment.from_bags`), so a run interrupted any
+number of times continues from all its recorded trials.
 """
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +29,37 @@ from aimole_ros.conversions import LearnerConfig, Reference
 from aimole_ros.motion_files import REFERENCES_DIR, check_motions
 from aimole_ros.recorded_experiment import RecordedExperiment
 from aimole_ros.replay import learnable_trials, rebuild_learner
+from aimole_ros.rig import RESUMED_FROM
+
+
+def run_parts(run_dir: str | os.PathLike[str]) -> list[Path]:
+    """The run folders of an experiment recorded in parts, oldest first.
+
+    Parameters
+    ----------
+    run_dir : str or os.PathLike
+        The latest part; each part's :data:`RESUMED_FROM` file names the part before it.
+
+    Returns
+    -------
+    list of pathlib.Path
+        Absolute paths, the first part first, ``run_dir`` last.
+
+    Raises
+    ------
+    ValueError
+        If a part names a folder without a recorded bag, or the chain loops.
+    """
+    parts = [Path(run_dir).resolve()]
+    while (link := parts[-1] / RESUMED_FROM).is_file():
+        earlier = Path(link.read_text(encoding="utf-8").strip())
+        if not (earlier / "bag" / "metadata.yaml").is_file():
+            raise ValueError(f"{parts[-1]} continues {earlier} ({link}), which holds no "
+                             "recorded bag")
+        if earlier in parts:
+            raise ValueError(f"{link} closes a loop of resumed runs at {earlier}")
+        parts.append(earlier)
+    return parts[::-1]
 
 
 @dataclass
@@ -33,8 +68,10 @@ class ResumePlan:
 
     Attributes
     ----------
-    bag : pathlib.Path
-        The recorded bag the learner rebuilds from.
+    run_dir : pathlib.Path
+        The run folder resumed (absolute).
+    bags : list of pathlib.Path
+        The recorded bags the learner rebuilds from: those of :func:`run_parts`, oldest first.
     config : LearnerConfig
         The learner's recorded configuration.
     entries : list of str
@@ -49,7 +86,8 @@ class ResumePlan:
         Motions that already ran their budget.
     """
 
-    bag: Path
+    run_dir: Path
+    bags: list[Path]
     config: LearnerConfig
     entries: list[str] = field(default_factory=list)
     first_trials: list[int] = field(default_factory=list)
@@ -82,21 +120,23 @@ def resume_plan(run_dir: str | os.PathLike[str], trials: int,
         was recorded.
     """
     run_dir = Path(run_dir)
-    bag = run_dir / "bag"
-    if not (bag / "metadata.yaml").is_file():
-        raise ValueError(f"{run_dir} holds no recorded bag ({bag}/metadata.yaml)")
-    experiment = RecordedExperiment.from_bag(bag)
+    if not (run_dir / "bag" / "metadata.yaml").is_file():
+        raise ValueError(f"{run_dir} holds no recorded bag ({run_dir / 'bag'}/metadata.yaml)")
+    bags = [part / "bag" for part in run_parts(run_dir)]
+    experiment = RecordedExperiment.from_bags(bags)
     if experiment.config is None:
-        raise ValueError(f"{bag} holds no learner configuration: cannot rebuild the learner")
-    plan = ResumePlan(bag.resolve(), experiment.config)
+        raise ValueError(f"{run_dir / 'bag'} holds no learner configuration: cannot rebuild the "
+                         "learner")
+    plan = ResumePlan(run_dir.resolve(), bags, experiment.config)
     recorded: dict[str, Reference] = {}
     for name, record in experiment.references.items():
         if record.reference is None:
-            raise ValueError(f"{bag} holds trials of {name!r} but not its reference")
+            raise ValueError(f"{run_dir / 'bag'} holds trials of {name!r} but not its reference")
         if record.trials and record.trials[0].trial_index > 0:
-            raise ValueError(f"{bag} holds {name!r} from trial {record.trials[0].trial_index + 1}"
-                             " on: that run resumed another one, and a resumed run cannot be "
-                             "resumed again")
+            raise ValueError(f"{name!r} is recorded from trial {record.trials[0].trial_index + 1}"
+                             f" on only: the run folder with its first trials is not among "
+                             f"{[str(bag.parent) for bag in bags]} (each resumed run names the "
+                             f"one it continues in its file {RESUMED_FROM!r})")
         done = len(learnable_trials(record))
         if done >= trials:
             plan.finished.append(name)
@@ -124,8 +164,8 @@ def resume_plan(run_dir: str | os.PathLike[str], trials: int,
         if original is not None and not (
                 reference.sample_time == original.sample_time
                 and np.array_equal(reference.positions, original.positions)):
-            raise ValueError(f"the motion {reference.name!r} is no longer the one recorded in "
-                             f"{bag}")
+            raise ValueError(f"the motion {reference.name!r} differs from the one recorded in "
+                             f"{run_dir / 'bag'}")
     return plan
 
 
@@ -196,7 +236,8 @@ def resume_settings(settings, run_dir: str | os.PathLike[str]) -> ResumePlan:
     settings.duration, settings.sample_time = plan.duration, plan.sample_time
     settings.mode, settings.seed = plan.config.mode or "", plan.config.seed
     settings.serve = False  # the trial manager runs the motions from their first trials itself
+    settings.resumed_from = plan.run_dir
     settings.extra_parameters = {
-        "learner": {"resume_bag": str(plan.bag)},
+        "learner": {"resume_bags": json.dumps([str(bag) for bag in plan.bags])},  # YAML flow
         "trial_manager": {"first_trials": "[" + ",".join(map(str, plan.first_trials)) + "]"}}
     return plan

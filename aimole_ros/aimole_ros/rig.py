@@ -57,6 +57,8 @@ STARTUP_TIMEOUT_S = 60.0
 
 # How long a process may take to exit after SIGINT before it gets SIGTERM, then SIGKILL [s].
 _STOP_GRACE_S = 10.0
+#: File of a resumed run's folder: the absolute path of the run folder it continues, one line.
+RESUMED_FROM = "resumed_from"
 # How long to look for another experiment's nodes before starting ours [s].
 _DISCOVERY_S = 3.0
 # How long nodes seen then may take to leave the graph (a killed one stays for DDS's lease) [s].
@@ -123,6 +125,7 @@ class ExperimentSettings:
     serve: bool = True
     nodes: tuple[tuple[str, str], ...] = NODES  # the processes to start, in order
     extra_parameters: dict[str, dict[str, str]] = field(default_factory=dict)  # per node
+    resumed_from: Path | None = None  # the run folder a resumed run continues
     experiment_id: str = field(default_factory=lambda: uuid.uuid4().hex)  # the learner's inputs carry it
 
     def node_arguments(self, name: str, bag_dir: Path) -> list[str]:
@@ -227,6 +230,9 @@ class Rig:
         if self.bag_dir.exists():
             raise ValueError(f"{self.bag_dir} exists already: choose a new --output folder")
         log_dir = settings.output / "logs"
+        log_dir.mkdir(parents=True, exist_ok=True)
+        if settings.resumed_from is not None:  # named, so that this run can be resumed in turn
+            (settings.output / RESUMED_FROM).write_text(f"{settings.resumed_from}\n", encoding="utf-8")
         log_dir.mkdir(parents=True, exist_ok=True)
         env = experiment_environment()
         # our own client node joins the nodes' domain, on loopback
