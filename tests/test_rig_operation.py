@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from reference_csv import joint_motion, tip_motion, write_csv
-from ros_harness import run_aimole
+from ros_harness import NodeProcesses, run_aimole
 
 from aimole_ros.learned import read_learned_input
 from aimole_ros.recorded_experiment import RecordedExperiment
@@ -106,6 +106,24 @@ def test_execute_reproduces_the_learned_tip_error(learned_run, tmp_path):
             done.stdout
         assert learned_rms / 2 <= rms <= 2 * learned_rms, (rms, learned_rms)
         assert last_rms / 2 <= rms <= 2 * last_rms, (rms, last_rms)
+
+
+def test_execute_without_the_simulator_drives_the_arm_already_running(learned_run, tmp_path):
+    """``--no-sim``: the arm's driver is already up (here the simulator node, started apart as
+    a real arm's driver would be); execute starts every other node, runs on it, and leaves it
+    running."""
+    run_dir, _ = learned_run
+    execution = tmp_path / "execution"
+    with NodeProcesses(tmp_path) as arm:
+        driver = arm.start_node("scara_sim", "sim_scara.scara_sim_node")
+        done = run_aimole("execute", str(run_dir), "--motion", "circle", "--no-sim", "--output",
+                          str(execution), timeout=200)
+        assert done.returncode == 0, done.stdout + done.stderr
+        assert driver.poll() is None, arm.log("scara_sim")  # not stopped by execute
+    assert not (execution / "logs" / "scara_sim.log").exists()  # it started no simulator
+    record = RecordedExperiment.from_bag(execution / "bag").references["circle"]
+    assert [trial.trial_index for trial in record.completed_trials] == [0]
+    assert "circle trial 1: eps" in done.stdout
 
 
 def test_execute_refuses_a_motion_that_was_not_learned(learned_run, tmp_path):
