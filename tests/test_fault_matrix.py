@@ -89,17 +89,17 @@ def _tolerant_parameter_file(run_dir: Path) -> Path:
 
 
 def _start_realtime_rig(nodes: NodeProcesses, bag_dir: Path, watchdog: bool = False,
-                        stale_state_limit: int = LOADED_STALE_LIMIT) -> tuple:
+                        stale_state_limit: int = LOADED_STALE_LIMIT, duration: float = 2.0) -> tuple:
     """Recorder, realtime simulator, learner, optionally the watchdog, and a trial manager
-    running 3 realtime trials of workspace_sweep (2 s), started directly as the launch file
-    does; returns the (simulator, learner) processes."""
+    running 3 realtime trials of workspace_sweep (``duration`` s), started directly as the
+    launch file does; returns the (simulator, learner) processes."""
     nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
     sim = nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="realtime")
     learner = nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
     if watchdog:
         nodes.start_node("watchdog", "aimole_ros.watchdog_node")
     nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
-                     references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
+                     references=["workspace_sweep"], trials_per_reference=3, duration=duration,
                      timing="realtime", recorder_node="recorder",
                      stale_state_limit=stale_state_limit)
     return sim, learner
@@ -156,7 +156,11 @@ def test_trial_manager_killed_mid_trial_ends_at_zero_torque_with_an_aborted_reco
                                        "--duration", "2.0")
         try:
             # mid-trial: the streamer has been sending non-zero torques for a while
-            assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), "no trial streamed"
+            streaming = probe.spin_until(
+                lambda: commands.nonzero_run() >= 30 or experiment.poll() is not None, 120.0)
+            if not streaming or experiment.poll() is not None:  # say why, not just that
+                experiment.kill()
+                raise AssertionError("no trial streamed:\n" + experiment.communicate(timeout=30)[0])
             streamer = _child_pid(experiment.pid, "aimole_ros.trial_manager_node")
             killed_at = time.monotonic()
             os.kill(streamer, signal.SIGKILL)
@@ -193,8 +197,10 @@ def test_simulator_killed_mid_trial_realtime_aborts_on_the_stale_state(tmp_path)
     bag_dir = tmp_path / "bag"
     with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
         commands = Commands(probe)
+        # 4 s trials: the kill must land mid-trial although the probe hears the commands late
+        # on a loaded machine (with 2 s it once landed on the trial's last sample)
         sim, _ = _start_realtime_rig(nodes, bag_dir, watchdog=True,
-                                     stale_state_limit=STALE_TEST_LIMIT)
+                                     stale_state_limit=STALE_TEST_LIMIT, duration=4.0)
         assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
         killed_at = time.monotonic()
         sim.send_signal(signal.SIGKILL)
@@ -212,7 +218,7 @@ def test_simulator_killed_mid_trial_realtime_aborts_on_the_stale_state(tmp_path)
     assert results[-1].aborted and results[-1].abort_reason.startswith("stale joint state")
     assert not any(r.aborted for r in results[:-1])
     applied = int(results[-1].abort_reason.split("applied ")[1].split(" of")[0])
-    assert 30 <= applied < 200  # the rest of the trial was not streamed blind
+    assert 30 <= applied < 400  # the rest of the trial was not streamed blind
     fault_log.record(
         "02_simulator_killed", "simulator (arm driver) SIGKILLed mid-trial (realtime, nodes started directly)",
         f"trial manager: no joint state newer than the previous tick's within "

@@ -1,0 +1,245 @@
+"""One trial on the arm, run by the trial manager under the safety envelope.
+
+:class:`TrialExecution` is the part of :class:`aimole_ros.trial_manager_node.TrialManagerNode`
+that runs a trial: reset (home) the arm, stream one torque per sample (the feedforward, or the
+feedback law at the state just measured) while every sample is checked, and publish the trial
+result; on any abort command zero torque first and publish the trial as aborted.
+
+Safety (:mod:`aimole_ros.safety`): an input above the torque limits is ignored with a warning
+(see Trust). A feedback law with non-finite or implausibly large gains (refused before the
+trial), a joint outside its range, a tracking error above the reference's excursion plus
+``tracking_error_margin``, a non-finite state, a robot silent for ``robot_timeout``, in realtime
+timing a tick without a joint state newer than the previous tick's within
+``stale_state_limit`` samples (:mod:`aimole_ros.freshness`), a learner silent for
+``learner_timeout`` (or gone from the graph), or (with ``recorder_node``) a recorder whose
+heartbeat's liveliness lease ran out ends the trial: zero torque is commanded, the reason is
+logged and sent as ``TrialResult.abort_reason`` (what was applied and measured is kept, later
+samples are padded as that reason says), and the motion stops (its goal is aborted; without
+``serve`` the node exits with code 1) so that an operator looks at the rig before it moves again.
+
+Trust (:mod:`aimole_ros.guard`): a publisher on the command topic other than the trial manager
+and ``command_peers`` aborts the trial, naming the node; an input trajectory is used only when
+it carries ``experiment_id`` (if set), is for the motion's next trial and is within the torque
+limits, otherwise it is ignored with a warning.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Sequence
+
+import numpy as np
+from rclpy.event_handler import QoSLivelinessChangedInfo
+from std_srvs.srv import Trigger
+
+from aimole_ros import topics
+from aimole_ros.conversions import (InputTrajectoryData, Reference, TrialData, effort_command_msg,
+                                    trial_result_to_msg)
+from aimole_ros.feedback_streaming import TrialTorques, feedback_refusal
+from aimole_ros.freshness import newest_fresh, stale_reason
+from aimole_ros.guard import foreign_nodes, intruder_reason
+from aimole_ros.motion_server import TrialAborted
+from aimole_ros.safety import padded_inputs, padded_states
+
+
+class IntruderAborted(TrialAborted):
+    """A trial ended because another node publishes on the command topic."""
+
+
+class TrialExecution:
+    """Running one trial: the trial manager's methods that touch the arm during a trial.
+
+    A mixin of :class:`~aimole_ros.trial_manager_node.TrialManagerNode`, which sets up what it
+    uses: the parameters (``joint_names``, ``sample_time``, ``_limits``, ``_timing``,
+    ``_robot_timeout``, ``_stale_limit``, ``_recorder_node``, ``_command_peers``), the I/O of
+    :meth:`~aimole_ros.trial_manager_node.TrialManagerNode.on_configure`, the joint states the
+    subscription collects (``_received_states``, ``_received_stamps``), the learner's inputs
+    (``_inputs``) and the motion being learned (``_reference``).
+    """
+
+    def _intruders(self) -> list[str]:
+        return foreign_nodes([(p.node_name, p.node_namespace) for p in
+                              self.get_publishers_info_by_topic(topics.EFFORT_COMMANDS)],
+                             self._command_peers)
+
+    def _raise_if_intruder(self) -> None:
+        intruders = self._intruders()
+        if intruders:
+            raise IntruderAborted(intruder_reason(topics.EFFORT_COMMANDS, intruders))
+
+    def _hold_zero_against_intruders(self) -> None:
+        """Keep commanding zero at the sample rate while an intruder is on the graph, at most
+        ``robot_timeout``: the arm holds the last command it got, and that must be ours."""
+        deadline = time.monotonic() + self._robot_timeout
+        while self._intruders() and time.monotonic() < deadline:
+            self.command_zero()
+            self.spin_for(self.sample_time)
+
+    def _on_recorder_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
+        self._recorder_alive = info.alive_count
+
+    def _raise_if_recorder_gone(self) -> None:
+        if self._recorder_node and self._recorder_alive == 0:
+            raise TrialAborted(f"recorder gone: {self._recorder_node!r} stopped asserting its "
+                               f"liveliness on {topics.RECORDER_ALIVE} (killed, or see its log)")
+
+    def _recorder_subscribed(self) -> bool:
+        """True once the recorder node is alive and subscribes to every topic of the experiment."""
+        if self._recorder_alive == 0:
+            return False
+        for topic in topics.EXPERIMENT_TOPICS:
+            nodes = {info.node_name for info in self.get_subscriptions_info_by_topic(topic)}
+            if self._recorder_node.lstrip("/") not in nodes:
+                return False
+        return True
+
+    def _reset_arm(self) -> np.ndarray:
+        """Reset (home) the arm and return its initial state."""
+        self._received_states.clear()
+        self._received_stamps.clear()
+        future = self._reset_client.call_async(Trigger.Request())
+        if not self.spin_until(future.done, self._robot_timeout) or future.result() is None:
+            raise TrialAborted(f"robot silent: reset service gave no answer within {self._robot_timeout} s")
+        if not future.result().success:
+            raise TrialAborted(f"reset refused: {future.result().message}")
+        # The reset's joint state may overtake or trail the service answer: take the newest one
+        # after a short settle (in lockstep nothing else arrives until the first command).
+        if not self.spin_until(lambda: len(self._received_states) > 0, self._robot_timeout):
+            raise TrialAborted(f"robot silent: no joint state within {self._robot_timeout} s of the reset")
+        self.spin_for(max(0.02, 2.0 * self.sample_time))
+        return self._received_states[-1]
+
+    def run_trial(self, trial_index: int, check_stop: Callable[[], None]) -> InputTrajectoryData:
+        """Run one trial of the motion being learned, publish its result, return its input.
+
+        Parameters
+        ----------
+        trial_index : int
+            Its index within the motion.
+        check_stop : callable
+            Called before every sample; raises :class:`TrialAborted` to end the trial (a
+            cancelled goal). Leaving the active state ends it too.
+
+        Raises
+        ------
+        TrialAborted
+            After an abort (zero torque commanded, aborted result published).
+        KeyboardInterrupt
+            After SIGINT/SIGTERM, likewise handled first.
+        """
+        reference = self._reference
+        applied: list[np.ndarray] = []
+        measured: list[np.ndarray] = []
+
+        def check() -> None:
+            self._check_signal()
+            if not self._active:
+                raise TrialAborted("the trial manager left the active state")
+            check_stop()
+
+        try:
+            self._wait_for_learner(lambda: trial_index in self._inputs, "input for this trial", check)
+            received = self._inputs.pop(trial_index)  # within the torque limits (see _on_input)
+            self._next_trial = trial_index + 1
+            reason = feedback_refusal(received.feedback, self._limits, self.sample_time)
+            if reason is not None:
+                raise TrialAborted(reason)
+            torques = TrialTorques.of(received, self._limits.torque_limits)
+            self._raise_if_intruder()
+            if self._recorder_node and not self._recorder_subscribed():
+                raise TrialAborted(f"recorder gone: {self._recorder_node!r} no longer records "
+                                   "every topic (see its log, e.g. the disk is full)")
+            initial = self._reset_arm()
+            measured.append(initial)
+            self._raise_if_unsafe(0, initial)
+            self._bounds = self._limits.tracking_bounds(reference.positions, initial[: len(self.joint_names)])
+            self._stream(reference, torques, applied, measured, check)
+        except (TrialAborted, KeyboardInterrupt) as abort:
+            reason = self.abort_trial(trial_index, abort, applied, measured)
+            if isinstance(abort, KeyboardInterrupt):
+                raise
+            raise TrialAborted(reason) from None
+        if self._timing == "realtime":
+            self.command_zero()  # the controller holds the last command: stop pushing
+        self._publish_result(reference, trial_index, applied, measured, "")
+        return received
+
+    def abort_trial(self, trial_index: int, abort: BaseException, applied: Sequence = (),
+                    measured: Sequence = ()) -> str:
+        """Command zero torque and publish the trial as aborted; return the reason given.
+
+        Parameters
+        ----------
+        trial_index : int
+            The trial ended (or, with nothing applied, the trial about to begin).
+        abort : TrialAborted or KeyboardInterrupt
+            What ended it.
+        applied, measured : sequence of ndarray
+            Input samples applied and states measured before the end.
+        """
+        self.command_zero()
+        if isinstance(abort, IntruderAborted):
+            self._hold_zero_against_intruders()
+        count = self._reference.num_samples
+        cause = "interrupted (SIGINT/SIGTERM)" if isinstance(abort, KeyboardInterrupt) else str(abort)
+        reason = (f"{cause}; applied {len(applied)} of {count} input samples and measured "
+                  f"{len(measured)} of {count + 1} states, the rest padded with zero torque "
+                  "and the last finite state")
+        self._publish_result(self._reference, trial_index, list(applied), list(measured), reason)
+        return reason
+
+    def _raise_if_unsafe(self, sample: int, state: np.ndarray, target: np.ndarray | None = None) -> None:
+        reason = self._limits.check_state(sample, state, target, self._bounds)
+        if reason is not None:
+            raise TrialAborted(reason)
+
+    def _stream(self, reference: Reference, torques: TrialTorques, applied: list, measured: list,
+                check: Callable[[], None]) -> None:
+        """Lockstep: wait for the state answering each command; realtime: sample at each tick.
+        Each torque is the feedforward, or the feedback law at the state just measured."""
+        start = time.monotonic()
+        used_stamp = self._received_stamps[-1] if self._received_stamps else None
+        for n in range(torques.num_samples):
+            check()
+            torque = torques.at(n, measured[-1])
+            before = len(self._received_states)
+            self._command_pub.publish(effort_command_msg(torque))
+            applied.append(torque)
+            if self._timing == "lockstep":
+                if not self.spin_until(lambda: len(self._received_states) > before, self._robot_timeout):
+                    raise TrialAborted(f"robot silent: no joint state for {self._robot_timeout} s "
+                                       f"at sample {n + 1}")
+                state = self._received_states[before]
+            else:
+                tick = start + (n + 1) * self.sample_time
+                while (now := time.monotonic()) < tick:  # wake at the tick, not a poll period later
+                    self.executor_.spin_once(timeout_sec=tick - now)
+                self._check_signal()
+                waited = self._stale_limit * self.sample_time  # each tick needs a fresh state
+                if not self.spin_until(lambda: self._take_states() or newest_fresh(self._received_stamps, used_stamp) is not None, waited):
+                    raise TrialAborted(stale_reason(n + 1, used_stamp, waited))
+                state, used_stamp = self._received_states[-1], self._received_stamps[-1]
+            measured.append(state)
+            self._raise_if_unsafe(n + 1, state, reference.positions[n])
+            self._raise_if_intruder()
+            self._raise_if_recorder_gone()
+
+    def _take_states(self) -> None:
+        """Handle every joint state waiting in the subscription's queue, past the executor: while
+        a goal runs, the executor serves the action's pending tasks first and a tick could
+        starve of the states that did arrive."""
+        while True:
+            with self._state_sub.handle:
+                taken = self._state_sub.handle.take_message(self._state_sub.msg_type, self._state_sub.raw)
+            if taken is None:
+                return
+            self._on_joint_state(taken[0])
+
+    def _publish_result(self, reference: Reference, trial_index: int, applied: list, measured: list, reason: str) -> None:
+        # A completed trial is complete and finite: padding changes only an aborted one.
+        inputs = padded_inputs(applied, reference.num_samples, len(self.joint_names))
+        states = padded_states(measured, reference.num_samples, len(self._state_names))
+        trial = TrialData(trial_index, reference.name, reference.sample_time, self.joint_names,
+                          inputs, self._state_names, states, aborted=bool(reason),
+                          abort_reason=reason)
+        self._result_pub.publish(trial_result_to_msg(trial, self.get_clock().now().to_msg()))
