@@ -7,6 +7,8 @@ forward kinematics for the needle-tip error.
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pytest
 from aimole_core import AIMOLE
@@ -18,6 +20,7 @@ from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 from aimole_ros import topics
+from aimole_ros.recorded_experiment import RecordedExperiment
 from aimole_ros.conversions import (
     InputTrajectoryData,
     Reference,
@@ -211,6 +214,39 @@ def test_learner_node_in_paper_mode_takes_the_closed_form_norm_optimal_step(tmp_
                                        rtol=0, atol=1e-4 * np.abs(step).max())
             steps += 1
         assert steps >= 2, "the closed form was compared on fewer than two unconstrained steps"
+
+
+def _recorded_inputs(bag_dir) -> list[int]:
+    """Trial indices of the inputs in the closed splits of a bag being recorded."""
+    try:
+        experiment = RecordedExperiment.from_bag(bag_dir)
+    except (FileNotFoundError, ValueError):  # no split closed yet, or none with an input
+        return []
+    record = experiment.references.get("sweep_a")
+    return [] if record is None else [data.trial_index for data in record.inputs]
+
+
+def test_a_recorder_matched_late_still_records_every_input_of_the_learner(tmp_path):
+    """DDS pairs the learner with the recorder on its own schedule: a recorder that matches only
+    after the learner sent two inputs (here: started then) records both."""
+    with NodeProcesses(tmp_path) as nodes, Probe() as probe:
+        nodes.start_node("learner", "aimole_ros.learner_node", seed=3)
+        inputs, progress, reference_pub, result_pub = _learner_topics(probe)
+        reference = _reference("sweep_a")
+        reference_pub.publish(reference_to_msg(reference))
+        first = _sent_input(probe, nodes, inputs, 0)
+        result_pub.publish(trial_result_to_msg(arm_trial(0, reference.name, first)))
+        _sent_input(probe, nodes, inputs, 1)
+        # short splits: the bag on disk shows what the recorder received so far
+        recorder = nodes.start_node("recorder", "aimole_ros.recorder_node",
+                                    bag_dir=str(tmp_path / "bag"), split_period=0.1)
+        assert probe.spin_until(lambda: _recorded_inputs(tmp_path / "bag") == [0, 1], 60.0), \
+            (_recorded_inputs(tmp_path / "bag"), nodes.log("recorder"))
+        recorder.send_signal(signal.SIGINT)
+        assert nodes.wait("recorder", 30.0) == 0, nodes.log("recorder")
+    recorded = RecordedExperiment.from_bag(tmp_path / "bag").references["sweep_a"].inputs
+    assert [data.trial_index for data in recorded] == [0, 1]
+    np.testing.assert_array_equal(recorded[0].inputs, first)
 
 
 def _run_manager(tmp_path, inputs_for_trials, trials, timing="lockstep", laws=None, refused=None,

@@ -67,7 +67,7 @@ class LearnedInputNode(Node):
         self._first_error: float | None = None
         self._next_index = 0
         self._input_pub = self.create_publisher(InputTrajectory, topics.INPUT_TRAJECTORY,
-                                                topics.LATCHED_QOS)
+                                                topics.INPUT_QOS)
         self._progress_pub = self.create_publisher(LearningProgress, topics.PROGRESS,
                                                    topics.PROGRESS_QOS)
         self.create_subscription(JointTrajectory, topics.REFERENCE, self._on_reference,

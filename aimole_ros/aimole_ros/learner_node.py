@@ -147,7 +147,7 @@ class LearnerNode(Node):
                                  f"{self._resume.config} differs from this one {self._config}")
 
         self._input_pub = self.create_publisher(InputTrajectory, topics.INPUT_TRAJECTORY,
-                                                topics.LATCHED_QOS)
+                                                topics.INPUT_QOS)
         self._progress_pub = self.create_publisher(LearningProgress, topics.PROGRESS,
                                                    topics.PROGRESS_QOS)
         # Kept as an attribute: transient-local delivery needs the publisher alive.

@@ -44,6 +44,13 @@ LATCHED_QOS = _reliable(1, DurabilityPolicy.TRANSIENT_LOCAL)
 #: Subscription side of a latched topic with several publishers: each publisher keeps its
 #: latest sample, the reader a queue, so that one publisher's samples cannot overwrite another's.
 LATCHED_READER_QOS = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
+#: The learner's input trajectories: latched with the last :data:`INPUT_HISTORY` inputs, so that
+#: a subscriber matched late still gets every input since (DDS pairs each publisher with each
+#: subscriber on its own: the trial manager seeing the recorder on the graph does not mean that
+#: the learner is matched with it yet; with one latched sample, a recorder that a loaded
+#: machine matches with the learner after the learner's second input misses the first).
+INPUT_HISTORY = 16
+INPUT_QOS = _reliable(INPUT_HISTORY, DurabilityPolicy.TRANSIENT_LOCAL)
 RESULT_QOS = _reliable(10, DurabilityPolicy.VOLATILE)
 PROGRESS_QOS = _reliable(100, DurabilityPolicy.VOLATILE)
 #: Torque commands: the stream's QoS with an automatic liveliness lease, so that a subscriber
@@ -71,7 +78,7 @@ EXPERIMENT_TOPICS: dict[str, tuple[str, QoSProfile]] = {
     JOINT_STATES: ("sensor_msgs/msg/JointState", STREAM_QOS),
     EFFORT_COMMANDS: ("std_msgs/msg/Float64MultiArray", COMMAND_QOS),
     REFERENCE: ("trajectory_msgs/msg/JointTrajectory", LATCHED_QOS),
-    INPUT_TRAJECTORY: ("aimole_msgs/msg/InputTrajectory", LATCHED_QOS),
+    INPUT_TRAJECTORY: ("aimole_msgs/msg/InputTrajectory", INPUT_QOS),
     TRIAL_RESULT: ("aimole_msgs/msg/TrialResult", RESULT_QOS),
     PROGRESS: ("aimole_msgs/msg/LearningProgress", PROGRESS_QOS),
     LEARNER_CONFIG: ("std_msgs/msg/String", LATCHED_QOS),
