@@ -313,6 +313,22 @@ def test_trial_manager_runs_lockstep_trials_exactly_like_the_arm(tmp_path):
     assert list(commands[-1].data) == [0.0, 0.0]
 
 
+def test_a_realtime_trial_manager_waits_for_joint_states_not_only_for_a_publisher(tmp_path):
+    """A matched joint-state publisher that sends nothing (on a rig a killed driver's publisher,
+    which stays on the graph for DDS's lease; here a lockstep simulator, which sends a state
+    only when commanded or reset) is no arm streaming: a realtime trial manager does not start."""
+    with NodeProcesses(tmp_path) as nodes, Probe() as probe:
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="lockstep")
+        # its one unsolicited state goes out at start-up, before the trial manager exists
+        assert probe.spin_until(lambda: "scara_sim ready" in nodes.log("scara_sim"), 60.0)
+        nodes.start_node("learner", "aimole_ros.learner_node")
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                         references=["workspace_sweep"], trials_per_reference=1, duration=DURATION,
+                         timing="realtime", startup_timeout=5.0)
+        assert nodes.wait("trial_manager", 60.0) == 2, nodes.log("trial_manager")
+        assert "no joint state publisher after 5.0 s: not starting" in nodes.log("trial_manager")
+
+
 def test_trial_manager_runs_realtime_trials_at_the_sample_rate(tmp_path):
     count = int(round(DURATION / SAMPLE_TIME))
     inputs = _smooth_input(2.0, count)

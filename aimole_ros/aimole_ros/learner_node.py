@@ -22,9 +22,10 @@ finite values, the reference name and the trial index (must be the next one expe
 message is answered with a logged error; the learner is not updated and the node keeps running.
 Aborted trials are logged and not learned from.
 
-With ``resume_bags`` set (``aimole experiment --resume``: the bags of a run and of the runs that
-resumed it, oldest first), a reference recorded in them continues from its recorded trials (:func:`aimole_ros.resume.resumed_learner`): the first input
-is the one the learner would have sent after the last of them, for the trial that follows.
+With ``resume_bags`` set (``aimole experiment --resume``: the bags of a run and of the runs
+that resumed it, oldest first), a reference recorded in them continues from its recorded
+trials (:func:`aimole_ros.resume.resumed_learner`): the first input is the one the learner
+would have sent after the last of them, for the trial that follows.
 """
 
 from __future__ import annotations

@@ -28,12 +28,10 @@ for every trial:
 Safety and trust during a trial (what ends it, with zero torque; which inputs and which other
 publishers are refused): :mod:`aimole_ros.trial_execution`.
 
-Before the first trial the simulator/arm, the learner and (if ``recorder_node`` is set) the
-recorder must be matched (DDS discovery is not instant; a publisher's first messages would be
-lost): it waits for them up to ``startup_timeout``.
-
-A second trial manager or learner on the graph (another experiment in the same ROS domain)
-stops the node before its first trial.
+Before the first trial it waits up to ``startup_timeout`` until the arm, the learner and (if
+``recorder_node`` is set) the recorder are matched and, in realtime timing, joint states arrive
+(a killed driver's publisher stays on the graph until DDS's lease runs out); a second trial
+manager or learner on the graph (another experiment in the same ROS domain) stops it.
 
 Exit code of :func:`main`: 0 all trials done (serving: stopped by SIGINT/SIGTERM between
 trials), 1 a trial was aborted or interrupted, 2 the peers never appeared, 3 a bad parameter,
@@ -134,6 +132,7 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         self._command_peers = (NODE_NAME, *values["command_peers"])
         self._next_trial: int | None = None  # the trial whose input is to come (None: no motion)
         self._received_stamps: list[int] = []  # header stamps of the received states [ns]
+        self._last_state_at = float("-inf")  # when the last joint state arrived (monotonic) [s]
         self._stale_limit = int(values["stale_state_limit"])
         self._recorder_alive = 0  # live heartbeat publishers of the recorder (DDS liveliness)
         self._bounds: np.ndarray | None = None  # tracking-error bounds of the running trial
@@ -215,6 +214,7 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         # A non-finite state is kept: inside a trial it is a safety event the trial must see.
         self._received_states.append(state)
         self._received_stamps.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+        self._last_state_at = time.monotonic()
 
     def _on_input(self, msg: InputTrajectory) -> None:
         try:
@@ -261,9 +261,11 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
 
     def missing_peer(self) -> str | None:
         """What of arm, learner and recorder is not matched now, or None."""
+        realtime = self._timing == "realtime"  # states must arrive: a publisher may be a ghost
         checks: dict[str, Callable[[], bool]] = {
             "reset service": self._reset_client.service_is_ready,
-            "joint state publisher": lambda: self._state_sub.get_publisher_count() > 0,
+            "joint state publisher": lambda: self._state_sub.get_publisher_count() > 0 and (
+                not realtime or time.monotonic() - self._last_state_at <= self._robot_timeout),
             "command subscriber": lambda: self._command_pub.get_subscription_count() > 0,
             "learner (reference subscriber)": lambda: self._reference_pub.get_subscription_count() > 0,
             "learner (trial result subscriber)": lambda: self._result_pub.get_subscription_count() > 0,
@@ -286,8 +288,7 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         self.trigger_configure()
         self.trigger_activate()
         if not self.spin_until(lambda: self.missing_peer() is None, self.startup_timeout):
-            self.get_logger().error(f"no {self.missing_peer()} after {self.startup_timeout} s: "
-                                    "not starting")
+            self.get_logger().error(f"no {self.missing_peer()} after {self.startup_timeout} s: not starting")
             return EXIT_NO_PEERS
         # A killed process stays on the graph until DDS drops it (~20 s): wait that out first.
         conflict: list[str | None] = [None]
