@@ -68,7 +68,17 @@ class Rig:
         return future.result()
 
     def state(self) -> str:
-        return self.call(self.get_state, GetState.Request()).current_state.label
+        """The node's lifecycle state. GetState changes nothing, so it is asked again when no
+        answer comes: a server drops its response while the client's response reader is not
+        matched yet ("failed to send response (timeout)"), although the request got through."""
+        assert self.probe.spin_until(self.get_state.service_is_ready, 30.0), self.nodes.log("trial_manager")
+        for _ in range(10):
+            future = self.get_state.call_async(GetState.Request())
+            if self.probe.spin_until(future.done, 3.0):
+                return future.result().current_state.label
+            self.get_state.remove_pending_request(future)
+        raise AssertionError("no answer from /trial_manager/get_state in 10 requests:\n"
+                             + self.nodes.log("trial_manager"))
 
     def transition(self, transition_id: int) -> None:
         response = self.call(self.change_state, ChangeState.Request(
