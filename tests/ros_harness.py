@@ -14,11 +14,13 @@ from typing import Any, Callable
 
 import numpy as np
 import rclpy
+from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from rclpy.executors import SingleThreadedExecutor
 from scara_task import ArmSpec, reference_motions
 from sim_scara import ScaraArm, ScaraParams
+from trajectory_msgs.msg import JointTrajectory
 
-from aimole_ros import experiment
+from aimole_ros import experiment, topics
 from aimole_ros.conversions import Reference, TrialData, joint_state_names
 
 PARAMETER_FILE = Path(__file__).resolve().parents[1] / "aimole_ros" / "config" / "aimole.yaml"
@@ -134,3 +136,21 @@ def run_aimole(*arguments: str, timeout: float) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "aimole_ros.cli", *arguments],
                           env=experiment.experiment_environment(), capture_output=True,
                           text=True, timeout=timeout)
+
+
+def learner_counterpart(probe: Probe) -> tuple:
+    """The probe as the learner node's counterpart: records of its inputs and progress, and
+    matched publishers of the reference and the trial results.
+
+    Returns
+    -------
+    tuple
+        ``(inputs, progress, reference_pub, result_pub)``.
+    """
+    inputs = probe.record(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_QOS)
+    progress = probe.record(LearningProgress, topics.PROGRESS, topics.PROGRESS_QOS)
+    reference_pub = probe.publisher(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
+    result_pub = probe.publisher(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
+    wait_for_subscriber(probe, reference_pub)
+    wait_for_subscriber(probe, result_pub)
+    return inputs, progress, reference_pub, result_pub

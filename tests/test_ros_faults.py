@@ -48,6 +48,7 @@ from ros_harness import (
     NodeProcesses,
     Probe,
     arm_trial,
+    learner_counterpart,
     short_reference,
     wait_for_subscriber,
 )
@@ -180,12 +181,7 @@ def _wait_for_log(probe: Probe, nodes: NodeProcesses, name: str, text: str, coun
 def test_learner_node_rejects_malformed_messages_without_an_update(tmp_path):
     with NodeProcesses(tmp_path) as nodes, Probe() as probe:
         nodes.start_node("learner", "aimole_ros.learner_node")
-        inputs = probe.record(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_QOS)
-        progress = probe.record(LearningProgress, topics.PROGRESS, topics.PROGRESS_QOS)
-        reference_pub = probe.publisher(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
-        result_pub = probe.publisher(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
-        wait_for_subscriber(probe, reference_pub)
-        wait_for_subscriber(probe, result_pub)
+        inputs, progress, reference_pub, result_pub = learner_counterpart(probe)
 
         bad_references = malformed_references()
         for count, msg in enumerate(bad_references.values(), start=1):

@@ -43,6 +43,7 @@ from ros_harness import (
     NodeProcesses,
     Probe,
     arm_trial,
+    learner_counterpart,
     wait_for_subscriber,
 )
 from ros_harness import TORQUE_LIMITS as LIMITS
@@ -63,23 +64,11 @@ def _trial(reference: Reference, index: int, inputs: np.ndarray) -> TrialData:
     )
 
 
-def _learner_topics(probe: Probe):
-    """The probe as the learner node's counterpart: (inputs, progress, reference and result
-    publishers), both publishers matched."""
-    inputs = probe.record(InputTrajectory, topics.INPUT_TRAJECTORY, topics.LATCHED_QOS)
-    progress = probe.record(LearningProgress, topics.PROGRESS, topics.PROGRESS_QOS)
-    reference_pub = probe.publisher(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
-    result_pub = probe.publisher(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
-    wait_for_subscriber(probe, reference_pub)
-    wait_for_subscriber(probe, result_pub)
-    return inputs, progress, reference_pub, result_pub
-
-
 def test_learner_node_answers_like_aimole_offline(tmp_path):
     with NodeProcesses(tmp_path) as nodes, Probe() as probe:
         nodes.start_node("learner", "aimole_ros.learner_node", seed=3)
         configs = probe.record(String, topics.LEARNER_CONFIG, topics.LATCHED_QOS)
-        inputs, progress, reference_pub, result_pub = _learner_topics(probe)
+        inputs, progress, reference_pub, result_pub = learner_counterpart(probe)
 
         reference = _reference("sweep_a")
         reference_pub.publish(reference_to_msg(reference))
@@ -140,7 +129,7 @@ def test_learner_node_skips_an_aborted_trial_like_an_offline_aimole_that_never_s
     aborted_index = 2  # a learning trial: the step from it would differ
     with NodeProcesses(tmp_path) as nodes, Probe() as probe:
         nodes.start_node("learner", "aimole_ros.learner_node", seed=3)
-        inputs, progress, reference_pub, result_pub = _learner_topics(probe)
+        inputs, progress, reference_pub, result_pub = learner_counterpart(probe)
         reference = _reference("sweep_a")
         reference_pub.publish(reference_to_msg(reference))
         offline = _offline_learner(reference, seed=3)
@@ -190,7 +179,7 @@ def _block_norm_weights(p: np.ndarray, num_outputs: int, num_inputs: int) -> tup
 def test_learner_node_in_paper_mode_takes_the_closed_form_norm_optimal_step(tmp_path):
     with NodeProcesses(tmp_path) as nodes, Probe() as probe:
         nodes.start_node("learner", "aimole_ros.learner_node", seed=3, mode="paper")
-        inputs, progress, reference_pub, result_pub = _learner_topics(probe)
+        inputs, progress, reference_pub, result_pub = learner_counterpart(probe)
         reference = _reference("sweep_a")
         reference_pub.publish(reference_to_msg(reference))
         offline = AIMOLE(reference.positions, OUTPUT_MATRIX, SAMPLE_TIME, input_limits=(-LIMITS, LIMITS),
@@ -231,7 +220,7 @@ def test_a_recorder_matched_late_still_records_every_input_of_the_learner(tmp_pa
     after the learner sent two inputs (here: started then) records both."""
     with NodeProcesses(tmp_path) as nodes, Probe() as probe:
         nodes.start_node("learner", "aimole_ros.learner_node", seed=3)
-        inputs, progress, reference_pub, result_pub = _learner_topics(probe)
+        inputs, progress, reference_pub, result_pub = learner_counterpart(probe)
         reference = _reference("sweep_a")
         reference_pub.publish(reference_to_msg(reference))
         first = _sent_input(probe, nodes, inputs, 0)

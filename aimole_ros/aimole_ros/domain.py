@@ -14,10 +14,9 @@ from __future__ import annotations
 import time
 from typing import Callable, Iterable
 
+from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
 from rclpy.executors import Executor
 from rclpy.node import Node
-
-from rclpy.event_handler import QoSLivelinessChangedInfo, SubscriptionEventCallbacks
 from std_msgs.msg import Empty
 
 from aimole_ros import topics

@@ -15,7 +15,6 @@ An aborted trial is logged and ends the playback (the trial manager stops the ru
 
 from __future__ import annotations
 
-import numpy as np
 from aimole_core.metrics import error_norm, normalized_error
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from rclpy.node import Node
