@@ -20,13 +20,13 @@ from aimole_msgs.action import LearnMotion
 from aimole_msgs.msg import TrialResult
 from builtin_interfaces.msg import Duration
 from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.action import ActionClient
 from scara_task import reference_motions
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from aimole_ros import topics
+from aimole_ros.lifecycle_client import LifecycleClient, LifecycleError
 from ros_harness import DURATION, JOINTS, SAMPLE_TIME, NodeProcesses, Probe
 
 pytestmark = pytest.mark.timeout(240)
@@ -56,34 +56,21 @@ class Rig:
     def __init__(self, nodes: NodeProcesses, probe: Probe) -> None:
         self.nodes, self.probe = nodes, probe
         self.action = ActionClient(probe.node, LearnMotion, "/aimole/learn_motion")
-        self.change_state = probe.node.create_client(ChangeState, "/trial_manager/change_state")
-        self.get_state = probe.node.create_client(GetState, "/trial_manager/get_state")
+        self.lifecycle = LifecycleClient(probe.node, probe.spin_until, "trial_manager")
         self.commands = probe.record(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
         self.results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
 
-    def call(self, client, request, timeout: float = 30.0):
-        assert self.probe.spin_until(client.service_is_ready, timeout), self.nodes.log("trial_manager")
-        future = client.call_async(request)
-        assert self.probe.spin_until(future.done, timeout), self.nodes.log("trial_manager")
-        return future.result()
-
     def state(self) -> str:
-        """The node's lifecycle state. GetState changes nothing, so it is asked again when no
-        answer comes: a server drops its response while the client's response reader is not
-        matched yet ("failed to send response (timeout)"), although the request got through."""
-        assert self.probe.spin_until(self.get_state.service_is_ready, 30.0), self.nodes.log("trial_manager")
-        for _ in range(10):
-            future = self.get_state.call_async(GetState.Request())
-            if self.probe.spin_until(future.done, 3.0):
-                return future.result().current_state.label
-            self.get_state.remove_pending_request(future)
-        raise AssertionError("no answer from /trial_manager/get_state in 10 requests:\n"
-                             + self.nodes.log("trial_manager"))
+        """The node's lifecycle state, asked again when an answer is dropped (LifecycleClient)."""
+        label = self.lifecycle.state(30.0)
+        assert label is not None, "no answer from /trial_manager/get_state:\n" + self.nodes.log("trial_manager")
+        return label
 
     def transition(self, transition_id: int) -> None:
-        response = self.call(self.change_state, ChangeState.Request(
-            transition=Transition(id=transition_id)))
-        assert response.success, self.nodes.log("trial_manager")
+        try:
+            self.lifecycle.transition(transition_id, 30.0)
+        except LifecycleError as error:
+            raise AssertionError(f"{error}\n{self.nodes.log('trial_manager')}") from None
 
     def bring_to(self, label: str) -> None:
         """Move the node to ``inactive`` or ``active`` from wherever it is."""

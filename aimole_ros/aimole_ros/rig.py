@@ -29,7 +29,6 @@ from typing import IO, Callable, Sequence
 import rclpy
 from aimole_msgs.action import LearnMotion
 from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState
 from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
@@ -37,6 +36,7 @@ from rich.console import Console
 
 from aimole_ros.topics import LEARN_MOTION
 from aimole_ros.domain import refuse_if_other_experiment
+from aimole_ros.lifecycle_client import LifecycleClient, LifecycleError
 from aimole_ros.node_main import StopRequest
 
 #: The processes of a rig, in start order: (name, module run with ``python -m``).
@@ -285,13 +285,12 @@ class Rig:
             self.nodes.start(name, module, self.settings.node_arguments(name, self.bag_dir))
         if not self.settings.serve:
             return
-        change_state = self.node.create_client(ChangeState, "/trial_manager/change_state")
+        lifecycle = LifecycleClient(self.node, self.spin_until, "trial_manager")
         for transition in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
-            if not self.spin_until(change_state.service_is_ready, STARTUP_TIMEOUT_S):
-                raise NodeFailed(f"no trial manager lifecycle service within {STARTUP_TIMEOUT_S} s")
-            future = change_state.call_async(ChangeState.Request(transition=Transition(id=transition)))
-            if not self.spin_until(future.done, STARTUP_TIMEOUT_S) or not future.result().success:
-                raise NodeFailed(f"the trial manager refused lifecycle transition {transition}")
+            try:
+                lifecycle.transition(transition, STARTUP_TIMEOUT_S)
+            except LifecycleError as error:
+                raise NodeFailed(str(error)) from None
         if not self.spin_until(self.action.server_is_ready, STARTUP_TIMEOUT_S):
             raise NodeFailed(f"no action server {LEARN_MOTION} within {STARTUP_TIMEOUT_S} s")
 
