@@ -34,10 +34,7 @@ Usage (from the repository root)::
 
 from __future__ import annotations
 
-import os
-
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")  # one BLAS thread: set before numpy loads
+import one_blas_thread  # noqa: E402,F401  (before numpy: one BLAS thread)
 
 import argparse  # noqa: E402
 import json  # noqa: E402
