@@ -357,6 +357,18 @@ def test_a_realtime_tick_needs_a_state_newer_than_the_last_one_used():
     assert reason.startswith("stale joint state") and "sample 42" in reason and "1.500 s" in reason
 
 
+def test_a_watchdog_report_lists_each_watched_command_publisher_once():
+    from aimole_ros.watchdog import endpoint_id, watch_report, watches
+
+    first, second = endpoint_id([1, 15, 255]), endpoint_id([1, 15, 254])
+    assert first == "01.0f.ff"
+    report = watch_report([first, second, first])
+    assert report.splitlines() == [second, first]
+    assert watches(report, first) and watches(report, second)
+    assert not watches(report, endpoint_id([1, 15])) and not watches(report, "")
+    assert watch_report([]) == "" and not watches("", first)
+
+
 def test_the_graph_guard_names_intruders_forgers_and_a_second_experiment():
     from aimole_ros.guard import foreign_nodes, input_refusal, intruder_reason, other_experiment
 

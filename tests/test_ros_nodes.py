@@ -33,6 +33,7 @@ from aimole_ros.conversions import (
     trial_result_from_msg,
     trial_result_to_msg,
 )
+from aimole_ros.watchdog import endpoint_id, watches
 from ros_harness import (
     COUNT,
     DURATION,
@@ -316,6 +317,46 @@ def test_a_realtime_trial_manager_waits_for_joint_states_not_only_for_a_publishe
                          timing="realtime", startup_timeout=5.0)
         assert nodes.wait("trial_manager", 60.0) == 2, nodes.log("trial_manager")
         assert "no joint state publisher after 5.0 s: not starting" in nodes.log("trial_manager")
+
+
+def test_a_trial_manager_streams_nothing_before_its_watchdog_watches_its_command_publisher(tmp_path):
+    """A watchdog that DDS has not matched with the trial manager's command publisher (here a
+    probe named ``watchdog`` whose report lists no publisher) would never hear of its death:
+    with ``watchdog_node`` set the trial manager does not start, and commands nothing."""
+    with NodeProcesses(tmp_path) as nodes, Probe("watchdog") as watchdog:
+        commands = watchdog.record(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
+        watchdog.publisher(String, topics.WATCHDOG_WATCHING, topics.LATCHED_QOS).publish(String(data=""))
+        nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
+        nodes.start_node("learner", "aimole_ros.learner_node")
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                         references=["workspace_sweep"], trials_per_reference=1, duration=DURATION,
+                         watchdog_node="watchdog", startup_timeout=5.0)
+        manager = nodes.processes["trial_manager"]
+        watchdog.spin_until(lambda: manager.poll() is not None, 60.0)  # collects any command
+        assert nodes.wait("trial_manager", 1.0) == 2, nodes.log("trial_manager")
+    assert ("no watchdog node 'watchdog' watching the command publisher after 5.0 s: not starting"
+            in nodes.log("trial_manager"))
+    assert not any(any(c.data) for c in commands)
+
+
+def test_the_watchdog_reports_the_command_publishers_its_watch_is_matched_with(tmp_path):
+    """Its report lists a publisher with the trial manager's QoS, not one whose QoS its watch
+    cannot match (no liveliness lease offered), nor its own."""
+    with NodeProcesses(tmp_path) as nodes, Probe("streamer") as probe:
+        reports = probe.record(String, topics.WATCHDOG_WATCHING, topics.LATCHED_QOS)
+        streamer = probe.publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.COMMAND_QOS)
+        probe.publisher(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)  # no lease
+        nodes.start_node("watchdog", "aimole_ros.watchdog_node")
+        # the watchdog's subscription matched: the streamer's endpoint is on the probe's graph
+        wait_for_subscriber(probe, streamer, 60.0)
+        mine = [endpoint_id(info.endpoint_gid) for info in
+                probe.node.get_publishers_info_by_topic(topics.EFFORT_COMMANDS)
+                if info.node_name == "streamer" and info.qos_profile.liveliness_lease_duration
+                == topics.COMMAND_QOS.liveliness_lease_duration]
+        assert len(mine) == 1
+        assert probe.spin_until(lambda: reports and watches(reports[-1].data, mine[0]), 30.0), \
+            nodes.log("watchdog")
+        assert reports[-1].data.splitlines() == mine, nodes.log("watchdog")
 
 
 def test_trial_manager_runs_realtime_trials_at_the_sample_rate(tmp_path):

@@ -139,6 +139,8 @@ class ExperimentSettings:
         elif name == "trial_manager":
             overrides = {"serve": "true" if self.serve else "false", "timing": self.timing,
                          "recorder_node": "recorder", "experiment_id": self.experiment_id}
+            if any(node == "watchdog" for node, _ in self.nodes):
+                overrides["watchdog_node"] = "watchdog"
             if not self.serve:
                 overrides.update({"trials_per_reference": str(self.trials),
                                   "duration": repr(float(self.duration))})

@@ -30,6 +30,12 @@ RESET_SERVICE = "/scara/reset"
 #: :data:`RECORDER_LEASE_S` that the recorder process died; DDS drops a killed process's
 #: subscriptions from the graph only after the participant lease (20 s by default).
 RECORDER_ALIVE = "/aimole/recorder_alive"
+#: The watchdog's report (``std_msgs/msg/String``, latched, not recorded): the endpoint ids
+#: (:func:`aimole_ros.watchdog.endpoint_id`) of the command publishers its liveliness watch is
+#: matched with, one per line. A trial manager with ``watchdog_node`` streams no trial before
+#: its own command publisher is listed: DDS discovers each pair of endpoints on its own, and a
+#: watch not yet matched with the streaming publisher would never learn of its death.
+WATCHDOG_WATCHING = "/aimole/watchdog_watching"
 #: The action ``aimole_msgs/action/LearnMotion`` of the trial manager.
 LEARN_MOTION = "/aimole/learn_motion"
 

@@ -11,8 +11,10 @@ trial), a joint outside its range, a tracking error above the reference's excurs
 ``tracking_error_margin``, a non-finite state, a robot silent for ``robot_timeout``, in realtime
 timing a tick without a joint state newer than the previous tick's within
 ``stale_state_limit`` samples (:mod:`aimole_ros.freshness`), a learner silent for
-``learner_timeout`` (or gone from the graph), or (with ``recorder_node``) a recorder whose
-heartbeat's liveliness lease ran out ends the trial: zero torque is commanded, the reason is
+``learner_timeout`` (or gone from the graph), (with ``recorder_node``) a recorder whose
+heartbeat's liveliness lease ran out, or (with ``watchdog_node``, checked before the arm is
+reset) a watchdog that does not report its watch matched with this node's command publisher
+ends the trial: zero torque is commanded, the reason is
 logged and sent as ``TrialResult.abort_reason`` (what was applied and measured is kept, later
 samples are padded as that reason says), and the motion stops (its goal is aborted; without
 ``serve`` the node exits with code 1) so that an operator looks at the rig before it moves again.
@@ -40,6 +42,7 @@ from aimole_ros.freshness import newest_fresh, stale_reason
 from aimole_ros.guard import foreign_nodes, intruder_reason
 from aimole_ros.motion_server import TrialAborted
 from aimole_ros.safety import padded_inputs, padded_states
+from aimole_ros.watchdog import endpoint_id, watches
 
 
 class IntruderAborted(TrialAborted):
@@ -51,10 +54,12 @@ class TrialExecution:
 
     A mixin of :class:`~aimole_ros.trial_manager_node.TrialManagerNode`, which sets up what it
     uses: the parameters (``joint_names``, ``sample_time``, ``_limits``, ``_timing``,
-    ``_robot_timeout``, ``_stale_limit``, ``_recorder_node``, ``_command_peers``), the I/O of
+    ``_robot_timeout``, ``_stale_limit``, ``_recorder_node``, ``_watchdog_node``,
+    ``_command_peers``), the I/O of
     :meth:`~aimole_ros.trial_manager_node.TrialManagerNode.on_configure`, the joint states the
     subscription collects (``_received_states``, ``_received_stamps``), the learner's inputs
-    (``_inputs``) and the motion being learned (``_reference``).
+    (``_inputs``), the watchdog's latest report (``_watch_report``) and the motion being learned
+    (``_reference``).
     """
 
     def _intruders(self) -> list[str]:
@@ -92,6 +97,19 @@ class TrialExecution:
             if self._recorder_node.lstrip("/") not in nodes:
                 return False
         return True
+
+    def _watchdog_watching(self) -> bool:
+        """True while the watchdog node publishes a report that lists this node's command
+        publisher: the watchdog's liveliness watch is matched with it."""
+        name = self._watchdog_node.lstrip("/")
+        if name not in {info.node_name for info in
+                        self.get_publishers_info_by_topic(topics.WATCHDOG_WATCHING)}:
+            return False
+        own = (self.get_name(), self.get_namespace())
+        mine = [endpoint_id(info.endpoint_gid) for info in
+                self.get_publishers_info_by_topic(topics.EFFORT_COMMANDS)
+                if (info.node_name, info.node_namespace) == own]
+        return bool(mine) and all(watches(self._watch_report, gid) for gid in mine)
 
     def _reset_arm(self) -> np.ndarray:
         """Reset (home) the arm and return its initial state."""
@@ -149,6 +167,10 @@ class TrialExecution:
             if self._recorder_node and not self._recorder_subscribed():
                 raise TrialAborted(f"recorder gone: {self._recorder_node!r} no longer records "
                                    "every topic (see its log, e.g. the disk is full)")
+            if self._watchdog_node and not self._watchdog_watching():
+                raise TrialAborted(f"watchdog gone: {self._watchdog_node!r} does not report its "
+                                   f"watch matched with this node's {topics.EFFORT_COMMANDS} "
+                                   "publisher (see its log)")
             initial = self._reset_arm()
             measured.append(initial)
             self._raise_if_unsafe(0, initial)

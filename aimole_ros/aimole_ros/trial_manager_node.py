@@ -29,9 +29,11 @@ Safety and trust during a trial (what ends it, with zero torque; which inputs an
 publishers are refused): :mod:`aimole_ros.trial_execution`.
 
 Before the first trial it waits up to ``startup_timeout`` until the arm, the learner and (if
-``recorder_node`` is set) the recorder are matched and, in realtime timing, joint states arrive
-(a killed driver's publisher stays on the graph until DDS's lease runs out); a second trial
-manager or learner on the graph (another experiment in the same ROS domain) stops it.
+``recorder_node`` is set) the recorder are matched, (if ``watchdog_node`` is set) the watchdog
+reports its watch matched with the command publisher (:mod:`aimole_ros.watchdog_node`) and, in
+realtime timing, joint states arrive (a killed driver's publisher stays on the graph until DDS's
+lease runs out); a second trial manager or learner on the graph (another experiment in the same
+ROS domain) stops it.
 
 Exit code of :func:`main`: 0 all trials done (serving: stopped by SIGINT/SIGTERM between
 trials), 1 a trial was aborted or interrupted, 2 the peers never appeared, 3 a bad parameter,
@@ -52,7 +54,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Empty, Float64MultiArray
+from std_msgs.msg import Empty, Float64MultiArray, String
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
@@ -119,6 +121,8 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         self.learner_timeout = float(values["learner_timeout"])
         self.startup_timeout = float(values["startup_timeout"])
         self._recorder_node = values["recorder_node"]
+        self._watchdog_node = values["watchdog_node"]
+        self._watch_report = ""  # the watchdog's latest report (aimole_ros.watchdog.watch_report)
         self._reset_service = values["reset_service"]
 
         self._received_states: list[np.ndarray] = []  # joint states since the last reset
@@ -158,6 +162,8 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         self._recorder_sub = None if not self._recorder_node else self.create_subscription(
             Empty, topics.RECORDER_ALIVE, lambda _: None, topics.RECORDER_ALIVE_QOS,
             event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_recorder_liveliness))
+        self._watchdog_sub = None if not self._watchdog_node else self.create_subscription(
+            String, topics.WATCHDOG_WATCHING, self._on_watch_report, topics.LATCHED_QOS)
         self._reset_client = self.create_client(Trigger, self._reset_service)
         if self.serving:
             self.motions = MotionServer(self)
@@ -194,7 +200,8 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         self.destroy_lifecycle_publisher(self._command_pub)
         for publisher in (self._reference_pub, self._result_pub):
             self.destroy_publisher(publisher)
-        for subscription in (self._state_sub, self._input_sub, self._progress_sub, self._recorder_sub):
+        for subscription in (self._state_sub, self._input_sub, self._progress_sub, self._recorder_sub,
+                             self._watchdog_sub):
             if subscription is not None:
                 self.destroy_subscription(subscription)
         self.destroy_client(self._reset_client)
@@ -235,6 +242,9 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         self._awaiting_first = False
         self._inputs[data.trial_index] = data
 
+    def _on_watch_report(self, msg: String) -> None:
+        self._watch_report = msg.data
+
     def _on_progress(self, msg: LearningProgress) -> None:
         if self._reference is not None and msg.reference_name == self._reference.name:
             self.progress[int(msg.trial_index)] = msg
@@ -260,7 +270,7 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
             self._command_pub.publish(effort_command_msg(np.zeros(len(self.joint_names))))
 
     def missing_peer(self) -> str | None:
-        """What of arm, learner and recorder is not matched now, or None."""
+        """What of arm, learner, recorder and watchdog is not matched now, or None."""
         realtime = self._timing == "realtime"  # states must arrive: a publisher may be a ghost
         checks: dict[str, Callable[[], bool]] = {
             "reset service": self._reset_client.service_is_ready,
@@ -273,6 +283,9 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         }
         if self._recorder_node:
             checks[f"recorder node {self._recorder_node!r}"] = self._recorder_subscribed
+        if self._watchdog_node:
+            checks[f"watchdog node {self._watchdog_node!r} watching the command publisher"] = \
+                self._watchdog_watching
         return next((what for what, check in checks.items() if not check()), None)
 
     def other_experiment(self) -> str | None:

@@ -52,6 +52,9 @@ PARAMETERS = (
     Param("startup_timeout", 30.0, "longest wait for the peers before the first trial [s]", 0.0),
     Param("reset_service", topics.RESET_SERVICE, "std_srvs/Trigger that homes the arm"),
     Param("recorder_node", "", "node that must record every topic first (empty: do not wait)"),
+    Param("watchdog_node", "", "watchdog that must report its liveliness watch matched with the "
+          f"command publisher ({topics.WATCHDOG_WATCHING}) before a trial streams (empty: do not "
+          "wait)"),
     Param("experiment_id", "", "id the learner's inputs must carry (its experiment_id); empty: "
           "not checked"),
     Param("learner_node", "learner", "name of the learner node of this experiment"),

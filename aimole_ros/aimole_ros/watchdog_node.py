@@ -17,6 +17,13 @@ watchdog
 It follows ``/aimole/input_trajectory``, ``/joint_states`` and ``/aimole/trial_result`` to know
 the trial in progress (:class:`aimole_ros.watchdog.TrialInProgress`).
 
+DDS reports the death only of a publisher the watch is matched with, and discovery matches each
+pair of endpoints on its own (on a loaded machine seconds after the processes start). So the
+watchdog publishes, latched on ``/aimole/watchdog_watching``, the endpoint ids of the command
+publishers of other nodes that its graph shows with a QoS its watch matches, whenever that set
+changes (:func:`aimole_ros.watchdog.watch_report`); a trial manager whose ``watchdog_node`` is
+set streams no trial before its own command publisher is in it.
+
 On a real arm this node is a second line only: the arm's own controller must stop on a command
 timeout, because the watchdog shares the controller PC and its network with the trial manager
 (see the README, "Safety on a real arm").
@@ -31,21 +38,23 @@ from rclpy.event_handler import (QoSLivelinessChangedInfo, QoSSubscriptionMatche
                                  SubscriptionEventCallbacks)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import LivelinessPolicy, QoSProfile
+from rclpy.qos import LivelinessPolicy, QoSCompatibility, QoSProfile, qos_check_compatible
 from scara_task import JOINT_NAMES
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from aimole_ros import topics
 from aimole_ros.conversions import (MessageError, effort_command_msg, input_trajectory_from_msg,
                                     joint_state_sample, trial_result_to_msg)
 from aimole_ros.node_main import run_node
 from aimole_ros.parameters import Param, declare_parameters
-from aimole_ros.watchdog import TrialInProgress
+from aimole_ros.watchdog import TrialInProgress, endpoint_id, watch_report
 
 NODE_NAME = "watchdog"
 # Longest wait for the readers to acknowledge the zero command and the aborted record [s].
 _ACK_TIMEOUT_S = 1.0
+# How often the graph is read for command publishers that appeared or left [s].
+_REPORT_PERIOD_S = 0.1
 PARAMETERS = (
     Param("joint_names", list(JOINT_NAMES), "joints, in the effort controller's command order",
           kind=Parameter.Type.STRING_ARRAY),
@@ -88,9 +97,12 @@ class WatchdogNode(Node):
                                                   topics.COMMAND_QOS)
         self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT,
                                                  topics.RESULT_QOS)
+        self._watching_pub = self.create_publisher(String, topics.WATCHDOG_WATCHING,
+                                                   topics.LATCHED_QOS)
+        self._watching: str | None = None  # the last report published
+        self._watch_qos = watch_qos(float(values["liveliness_lease"]))
         self.create_subscription(
-            Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command,
-            watch_qos(float(values["liveliness_lease"])),
+            Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command, self._watch_qos,
             event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_liveliness,
                                                        matched=self._on_matched))
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, topics.STREAM_QOS)
@@ -98,8 +110,24 @@ class WatchdogNode(Node):
                                  topics.LATCHED_READER_QOS)
         self.create_subscription(TrialResult, topics.TRIAL_RESULT, self._on_result,
                                  topics.RESULT_QOS)
+        self.create_timer(_REPORT_PERIOD_S, self._report_watched)
         self.get_logger().info(f"watching {topics.EFFORT_COMMANDS} (liveliness lease "
                                f"{values['liveliness_lease']} s)")
+        self._report_watched()
+
+    def _report_watched(self) -> None:
+        """Publish the command publishers the watch is matched with, when they changed."""
+        own = (self.get_name(), self.get_namespace())
+        report = watch_report(
+            endpoint_id(info.endpoint_gid)
+            for info in self.get_publishers_info_by_topic(topics.EFFORT_COMMANDS)
+            if (info.node_name, info.node_namespace) != own
+            and qos_check_compatible(info.qos_profile, self._watch_qos)[0] != QoSCompatibility.ERROR)
+        if report != self._watching:
+            self._watching = report
+            self._watching_pub.publish(String(data=report))
+            count = len(report.splitlines())
+            self.get_logger().info(f"matched with {count} command publisher{'s' * (count != 1)}")
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         self._trial.on_command(np.asarray(msg.data, dtype=float))
@@ -126,6 +154,7 @@ class WatchdogNode(Node):
             self._publisher_lost(f"liveliness: {info.alive_count} alive, {info.not_alive_count} not")
 
     def _on_matched(self, info: QoSSubscriptionMatchedInfo) -> None:
+        self._report_watched()
         # DDS may drop a dead process's publisher (unmatch) before its lease runs out
         if info.current_count_change < 0:
             self._publisher_lost(f"unmatched: {info.current_count} publishers left")

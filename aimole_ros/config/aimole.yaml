@@ -35,6 +35,7 @@ trial_manager:
     startup_timeout: 30.0
     reset_service: /scara/reset    # a homing service on a real arm
     recorder_node: ""              # node that must record before the first trial (launch/CLI set it)
+    watchdog_node: ""              # watchdog that must watch the command publisher before a trial (launch/CLI set it)
 
 recorder:
   ros__parameters:

@@ -12,7 +12,9 @@ Every node reads ``config/aimole.yaml`` (or ``params_file:=...``). Arguments:
   ``bag_dir`` parameter, by default time-stamped in the working directory); the trial manager
   then waits for the recorder before its first trial.
 
-The ``watchdog`` always runs: it commands zero torque if the trial manager dies mid-trial.
+The ``watchdog`` always runs: it commands zero torque if the trial manager dies mid-trial, and
+the trial manager streams no trial before the watchdog watches its command publisher
+(``watchdog_node``).
 
 The trial manager is a lifecycle node; launched like this (``serve`` false) it configures and
 activates itself, learns the motions of its ``references`` parameter and exits. To serve
@@ -58,10 +60,12 @@ def generate_launch_description() -> LaunchDescription:
                  parameters=[params_file, {"experiment_id": experiment_id}]),
             Node(package="aimole_ros", executable="trial_manager", name="trial_manager",
                  output="screen",
-                 parameters=[params_file, {"experiment_id": experiment_id, "recorder_node": "recorder"}],
+                 parameters=[params_file, {"experiment_id": experiment_id, "recorder_node": "recorder",
+                                           "watchdog_node": "watchdog"}],
                  condition=IfCondition(LaunchConfiguration("record"))),
             Node(package="aimole_ros", executable="trial_manager", name="trial_manager",
-                 output="screen", parameters=[params_file, {"experiment_id": experiment_id}],
+                 output="screen", parameters=[params_file, {"experiment_id": experiment_id,
+                                                            "watchdog_node": "watchdog"}],
                  condition=UnlessCondition(LaunchConfiguration("record"))),
         ]
     )
