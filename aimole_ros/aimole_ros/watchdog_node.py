@@ -21,7 +21,8 @@ DDS reports the death only of a publisher the watch is matched with, and discove
 pair of endpoints on its own (on a loaded machine seconds after the processes start). So the
 watchdog publishes, latched on ``/aimole/watchdog_watching``, the endpoint ids of the command
 publishers of other nodes that its graph shows with a QoS its watch matches, whenever that set
-changes (:func:`aimole_ros.watchdog.watch_report`); a trial manager whose ``watchdog_node`` is
+changes (:func:`aimole_ros.watchdog.watch_report`; a publisher the graph shows is listed once the
+watch's DDS match count covers it); a trial manager whose ``watchdog_node`` is
 set streams no trial before its own command publisher is in it.
 
 On a real arm this node is a second line only: the arm's own controller must stop on a command
@@ -101,7 +102,7 @@ class WatchdogNode(Node):
                                                    topics.LATCHED_QOS)
         self._watching: str | None = None  # the last report published
         self._watch_qos = watch_qos(float(values["liveliness_lease"]))
-        self.create_subscription(
+        self._watch_sub = self.create_subscription(
             Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command, self._watch_qos,
             event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_liveliness,
                                                        matched=self._on_matched))
@@ -116,13 +117,22 @@ class WatchdogNode(Node):
         self._report_watched()
 
     def _report_watched(self) -> None:
-        """Publish the command publishers the watch is matched with, when they changed."""
+        """Publish the command publishers the watch is matched with, when they changed.
+
+        The graph names the publishers; a publisher the graph shows before DDS has matched it
+        with the watch (the graph and the matching are discovered separately) is reported only
+        once the watch's matched count covers every compatible publisher on the topic, this
+        node's own included.
+        """
         own = (self.get_name(), self.get_namespace())
-        report = watch_report(
-            endpoint_id(info.endpoint_gid)
-            for info in self.get_publishers_info_by_topic(topics.EFFORT_COMMANDS)
-            if (info.node_name, info.node_namespace) != own
-            and qos_check_compatible(info.qos_profile, self._watch_qos)[0] != QoSCompatibility.ERROR)
+        compatible = [info for info in self.get_publishers_info_by_topic(topics.EFFORT_COMMANDS)
+                      if qos_check_compatible(info.qos_profile, self._watch_qos)[0]
+                      != QoSCompatibility.ERROR]
+        others = {endpoint_id(info.endpoint_gid) for info in compatible
+                  if (info.node_name, info.node_namespace) != own}
+        if self._watch_sub.get_publisher_count() < len(compatible):
+            others &= set((self._watching or "").splitlines())  # keep, add nothing unmatched
+        report = watch_report(others)
         if report != self._watching:
             self._watching = report
             self._watching_pub.publish(String(data=report))
