@@ -357,16 +357,16 @@ def test_a_realtime_tick_needs_a_state_newer_than_the_last_one_used():
     assert reason.startswith("stale joint state") and "sample 42" in reason and "1.500 s" in reason
 
 
-def test_a_watchdog_report_lists_each_watched_command_publisher_once():
-    from aimole_ros.watchdog import endpoint_id, watch_report, watches
+def test_a_matched_publishers_report_lists_each_publisher_of_each_topic_once():
+    from aimole_ros.matched_publishers import endpoint_id, lists, report_text
 
     first, second = endpoint_id([1, 15, 255]), endpoint_id([1, 15, 254])
     assert first == "01.0f.ff"
-    report = watch_report([first, second, first])
-    assert report.splitlines() == [second, first]
-    assert watches(report, first) and watches(report, second)
-    assert not watches(report, endpoint_id([1, 15])) and not watches(report, "")
-    assert watch_report([]) == "" and not watches("", first)
+    report = report_text([("/b", first), ("/a", second), ("/b", first), ("/a", first)])
+    assert report.splitlines() == [f"/a {second}", f"/a {first}", f"/b {first}"]  # sorted
+    assert lists(report, "/a", first) and lists(report, "/a", second) and lists(report, "/b", first)
+    assert not lists(report, "/b", second) and not lists(report, "/a", endpoint_id([1, 15]))
+    assert not lists(report, "/a", "") and report_text([]) == "" and not lists("", "/a", first)
 
 
 def test_the_graph_guard_names_intruders_forgers_and_a_second_experiment():

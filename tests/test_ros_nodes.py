@@ -16,7 +16,7 @@ from aimole_core.rollout import rollout
 from aimole_msgs.msg import InputTrajectory, LearningProgress, TrialResult
 from scara_task import forward_kinematics, reference_motions
 from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Empty, Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
 from aimole_ros import topics
@@ -33,7 +33,8 @@ from aimole_ros.conversions import (
     trial_result_from_msg,
     trial_result_to_msg,
 )
-from aimole_ros.watchdog import endpoint_id, watches
+from aimole_ros.bag import message_class
+from aimole_ros.matched_publishers import endpoint_id, lists, node_publishers
 from ros_harness import (
     COUNT,
     DURATION,
@@ -319,24 +320,32 @@ def test_a_realtime_trial_manager_waits_for_joint_states_not_only_for_a_publishe
         assert "no joint state publisher after 5.0 s: not starting" in nodes.log("trial_manager")
 
 
+def _refused_start(nodes: NodeProcesses, peer: Probe, **manager_parameters) -> str:
+    """Start the arm, the learner and a trial manager that must wait for ``peer`` (a probe in
+    the part of the recorder or the watchdog, reporting no matched publisher); return the trial
+    manager's log once it exited with code 2 (the peers never became ready), having commanded
+    no torque."""
+    commands = peer.record(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
+    nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
+    nodes.start_node("learner", "aimole_ros.learner_node")
+    nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                     references=["workspace_sweep"], trials_per_reference=1, duration=DURATION,
+                     startup_timeout=5.0, **manager_parameters)
+    manager = nodes.processes["trial_manager"]
+    peer.spin_until(lambda: manager.poll() is not None, 60.0)  # collects any command
+    assert nodes.wait("trial_manager", 1.0) == 2, nodes.log("trial_manager")
+    assert not any(any(c.data) for c in commands)
+    return nodes.log("trial_manager")
+
+
 def test_a_trial_manager_streams_nothing_before_its_watchdog_watches_its_command_publisher(tmp_path):
     """A watchdog that DDS has not matched with the trial manager's command publisher (here a
     probe named ``watchdog`` whose report lists no publisher) would never hear of its death:
     with ``watchdog_node`` set the trial manager does not start, and commands nothing."""
     with NodeProcesses(tmp_path) as nodes, Probe("watchdog") as watchdog:
-        commands = watchdog.record(Float64MultiArray, topics.EFFORT_COMMANDS, topics.STREAM_QOS)
         watchdog.publisher(String, topics.WATCHDOG_WATCHING, topics.LATCHED_QOS).publish(String(data=""))
-        nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
-        nodes.start_node("learner", "aimole_ros.learner_node")
-        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
-                         references=["workspace_sweep"], trials_per_reference=1, duration=DURATION,
-                         watchdog_node="watchdog", startup_timeout=5.0)
-        manager = nodes.processes["trial_manager"]
-        watchdog.spin_until(lambda: manager.poll() is not None, 60.0)  # collects any command
-        assert nodes.wait("trial_manager", 1.0) == 2, nodes.log("trial_manager")
-    assert ("no watchdog node 'watchdog' watching the command publisher after 5.0 s: not starting"
-            in nodes.log("trial_manager"))
-    assert not any(any(c.data) for c in commands)
+        log = _refused_start(nodes, watchdog, watchdog_node="watchdog")
+    assert "no watchdog node 'watchdog' watching the command publisher after 5.0 s: not starting" in log
 
 
 def test_the_watchdog_reports_the_command_publishers_its_watch_is_matched_with(tmp_path):
@@ -354,9 +363,42 @@ def test_the_watchdog_reports_the_command_publishers_its_watch_is_matched_with(t
                 if info.node_name == "streamer" and info.qos_profile.liveliness_lease_duration
                 == topics.COMMAND_QOS.liveliness_lease_duration]
         assert len(mine) == 1
-        assert probe.spin_until(lambda: reports and watches(reports[-1].data, mine[0]), 30.0), \
+        assert probe.spin_until(lambda: reports and lists(reports[-1].data, topics.EFFORT_COMMANDS, mine[0]),
+                                30.0), \
             nodes.log("watchdog")
-        assert reports[-1].data.splitlines() == mine, nodes.log("watchdog")
+        assert reports[-1].data.splitlines() == [f"{topics.EFFORT_COMMANDS} {mine[0]}"], nodes.log("watchdog")
+
+
+def test_a_trial_manager_streams_nothing_before_the_recorder_is_matched_with_its_publishers(tmp_path):
+    """A recorder that subscribes to every topic but is not matched with the trial manager's and
+    the learner's publishers (here a probe named ``recorder`` whose report lists none) would
+    miss their messages: with ``recorder_node`` set the trial manager does not start."""
+    with NodeProcesses(tmp_path) as nodes, Probe("recorder") as recorder:
+        for topic, (msg_type, qos) in topics.EXPERIMENT_TOPICS.items():
+            if topic != topics.EFFORT_COMMANDS:  # recorded by _refused_start
+                recorder.record(message_class(msg_type), topic, qos)
+        recorder.publisher(Empty, topics.RECORDER_ALIVE, topics.RECORDER_ALIVE_QOS)  # alive
+        recorder.publisher(String, topics.RECORDER_MATCHED, topics.LATCHED_QOS).publish(String(data=""))
+        log = _refused_start(nodes, recorder, recorder_node="recorder")
+    assert "no recorder node 'recorder' after 5.0 s: not starting" in log
+
+
+def test_the_recorder_reports_the_publishers_its_subscriptions_are_matched_with(tmp_path):
+    """Its report lists, per topic, the publishers of other nodes it is matched with."""
+    with NodeProcesses(tmp_path) as nodes, Probe("publisher") as probe:
+        reports = probe.record(String, topics.RECORDER_MATCHED, topics.LATCHED_QOS)
+        inputs = probe.publisher(InputTrajectory, topics.INPUT_TRAJECTORY, topics.INPUT_QOS)
+        references = probe.publisher(JointTrajectory, topics.REFERENCE, topics.LATCHED_QOS)
+        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(tmp_path / "bag"))
+        for publisher in (inputs, references):
+            wait_for_subscriber(probe, publisher, 60.0)
+        expected = sorted(f"{topic} {endpoint}" for topic in (topics.INPUT_TRAJECTORY, topics.REFERENCE)
+                          for endpoint in node_publishers(probe.node, topic, "publisher"))
+        assert len(expected) == 2
+        assert probe.spin_until(lambda: reports and reports[-1].data.splitlines() == expected, 30.0), \
+            (reports[-1].data if reports else "no report", nodes.log("recorder"))
+        nodes.processes["recorder"].send_signal(signal.SIGINT)
+        assert nodes.wait("recorder", 30.0) == 0
 
 
 def test_trial_manager_runs_realtime_trials_at_the_sample_rate(tmp_path):

@@ -19,6 +19,10 @@ Disk space (:mod:`aimole_ros.disk_space`): the recorder refuses to start with le
 trial manager (zero torque); started by the launch file, the trial manager aborts the running
 trial because the recorder has left.
 
+It publishes, latched on ``/aimole/recorder_matched``, the publishers each subscription is matched
+with (:data:`aimole_ros.topics.RECORDER_MATCHED`); the trial manager streams no trial before its
+own publishers and the learner's are listed.
+
 A heartbeat publisher on ``/aimole/recorder_alive`` offers an automatic-liveliness lease
 (:data:`aimole_ros.topics.RECORDER_LEASE_S`): a recorder that dies however it dies (SIGKILL
 too) is noticed by the trial manager within the lease, and the trial it would not record is
@@ -34,11 +38,12 @@ from datetime import datetime, timezone
 
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
-from std_msgs.msg import Empty
+from std_msgs.msg import Empty, String
 
 from aimole_ros import topics
 from aimole_ros.bag import BagWriter, message_class
 from aimole_ros.disk_space import space_problem
+from aimole_ros.matched_publishers import matched_publishers, report_text
 from aimole_ros.node_main import run_node
 from aimole_ros.parameters import Param, declare_parameters
 
@@ -54,6 +59,8 @@ PARAMETERS = (
 )
 #: Exit code of a recorder that stopped for want of disk space or after a write error.
 EXIT_NO_SPACE = 4
+#: How often the graph is read for publishers the subscriptions were matched with [s].
+_REPORT_PERIOD_S = 0.1
 
 
 def recording_qos(offered: QoSProfile) -> QoSProfile:
@@ -77,15 +84,34 @@ class RecorderNode(Node):
         self.bag = BagWriter(bag_dir, topics.EXPERIMENT_TOPICS)
         self.trials_recorded = 0
         self.failure: str | None = None  # why recording stopped early
+        self._recorded = {}
         for topic, (msg_type, qos) in topics.EXPERIMENT_TOPICS.items():
-            self.create_subscription(message_class(msg_type), topic, self._callback_for(topic),
-                                     recording_qos(qos), raw=True)
+            self._recorded[topic] = (self.create_subscription(
+                message_class(msg_type), topic, self._callback_for(topic), recording_qos(qos),
+                raw=True), recording_qos(qos))
+        # which publishers each subscription is matched with (aimole_ros.matched_publishers)
+        self._matched: dict[str, set[str]] = {topic: set() for topic in self._recorded}
+        self._report: str | None = None
+        self._report_pub = self.create_publisher(String, topics.RECORDER_MATCHED, topics.LATCHED_QOS)
+        self.create_timer(_REPORT_PERIOD_S, self._report_matched)
         # Alive while this process is: the trial manager stops when the lease runs out.
         self._heartbeat = self.create_publisher(Empty, topics.RECORDER_ALIVE, topics.RECORDER_ALIVE_QOS)
         self.create_timer(values["split_period"], lambda: self._guarded(self.bag.split))
         self.create_timer(values["space_check_period"], self._check_space)
         self.get_logger().info(
             f"recording {len(topics.EXPERIMENT_TOPICS)} topics to {self.bag.bag_dir}")
+
+    def _report_matched(self) -> None:
+        """Publish the publishers the subscriptions are matched with, when they changed."""
+        for topic, (subscription, qos) in self._recorded.items():
+            self._matched[topic] = matched_publishers(self, topic, qos,
+                                                      subscription.get_publisher_count(),
+                                                      self._matched[topic])
+        report = report_text((topic, endpoint) for topic, endpoints in self._matched.items()
+                             for endpoint in endpoints)
+        if report != self._report:
+            self._report = report
+            self._report_pub.publish(String(data=report))
 
     def _callback_for(self, topic: str):
         def record(data: bytes) -> None:

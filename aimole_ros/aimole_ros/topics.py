@@ -31,11 +31,18 @@ RESET_SERVICE = "/scara/reset"
 #: subscriptions from the graph only after the participant lease (20 s by default).
 RECORDER_ALIVE = "/aimole/recorder_alive"
 #: The watchdog's report (``std_msgs/msg/String``, latched, not recorded): the endpoint ids
-#: (:func:`aimole_ros.watchdog.endpoint_id`) of the command publishers its liveliness watch is
-#: matched with, one per line. A trial manager with ``watchdog_node`` streams no trial before
-#: its own command publisher is listed: DDS discovers each pair of endpoints on its own, and a
-#: watch not yet matched with the streaming publisher would never learn of its death.
+#: (:mod:`aimole_ros.matched_publishers`) of the command publishers its liveliness watch is
+#: matched with, one ``<topic> <endpoint id>`` line each. A trial manager with ``watchdog_node``
+#: streams no trial before its own command publisher is listed: DDS discovers each pair of
+#: endpoints on its own, and a watch not yet matched with the streaming publisher would never
+#: learn of its death.
 WATCHDOG_WATCHING = "/aimole/watchdog_watching"
+#: The recorder's report (``std_msgs/msg/String``, latched, not recorded), in the same form: the
+#: publishers of the experiment topics its subscriptions are matched with. A trial manager with
+#: ``recorder_node`` streams no trial before its own publishers and the learner's are listed: a
+#: message sent to a recorder not yet matched with its publisher is not in the bag (a
+#: transient-local one arrives once they match, if they match before the recorder stops).
+RECORDER_MATCHED = "/aimole/recorder_matched"
 #: The action ``aimole_msgs/action/LearnMotion`` of the trial manager.
 LEARN_MOTION = "/aimole/learn_motion"
 

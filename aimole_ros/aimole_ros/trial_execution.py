@@ -12,10 +12,11 @@ trial), a joint outside its range, a tracking error above the reference's excurs
 timing a tick without a joint state newer than the previous tick's within
 ``stale_state_limit`` samples (:mod:`aimole_ros.freshness`), a learner silent for
 ``learner_timeout`` (or gone from the graph), (with ``recorder_node``) a recorder whose
-heartbeat's liveliness lease ran out, or (with ``watchdog_node``, checked before the arm is
-reset) a watchdog that does not report its watch matched with this node's command publisher
-ends the trial: zero torque is commanded, the reason is
-logged and sent as ``TrialResult.abort_reason`` (what was applied and measured is kept, later
+heartbeat's liveliness lease ran out or (checked before the arm is reset) that does not report
+its subscriptions matched with this node's and the learner's publishers, or (with
+``watchdog_node``, checked there too) a watchdog that does not report its watch matched with
+this node's command publisher ends the trial: zero torque is commanded, the reason is logged
+and sent as ``TrialResult.abort_reason`` (what was applied and measured is kept, later
 samples are padded as that reason says), and the motion stops (its goal is aborted; without
 ``serve`` the node exits with code 1) so that an operator looks at the rig before it moves again.
 
@@ -40,9 +41,9 @@ from aimole_ros.conversions import (InputTrajectoryData, Reference, TrialData, e
 from aimole_ros.feedback_streaming import TrialTorques, feedback_refusal
 from aimole_ros.freshness import newest_fresh, stale_reason
 from aimole_ros.guard import foreign_nodes, intruder_reason
+from aimole_ros.matched_publishers import lists, node_publishers
 from aimole_ros.motion_server import TrialAborted
 from aimole_ros.safety import padded_inputs, padded_states
-from aimole_ros.watchdog import endpoint_id, watches
 
 
 class IntruderAborted(TrialAborted):
@@ -54,12 +55,12 @@ class TrialExecution:
 
     A mixin of :class:`~aimole_ros.trial_manager_node.TrialManagerNode`, which sets up what it
     uses: the parameters (``joint_names``, ``sample_time``, ``_limits``, ``_timing``,
-    ``_robot_timeout``, ``_stale_limit``, ``_recorder_node``, ``_watchdog_node``,
-    ``_command_peers``), the I/O of
+    ``_robot_timeout``, ``_stale_limit``, ``_recorder_node``, ``_learner_node``,
+    ``_watchdog_node``, ``_command_peers``), the I/O of
     :meth:`~aimole_ros.trial_manager_node.TrialManagerNode.on_configure`, the joint states the
-    subscription collects (``_received_states``, ``_received_stamps``), the learner's inputs
-    (``_inputs``), the watchdog's latest report (``_watch_report``) and the motion being learned
-    (``_reference``).
+    subscription collects (``_received_states``, ``_received_stamps``, ``_last_state_at``), the
+    learner's inputs (``_inputs``), the recorder's and the watchdog's latest reports
+    (``_reports``) and the motion being learned (``_reference``).
     """
 
     def _intruders(self) -> list[str]:
@@ -89,13 +90,25 @@ class TrialExecution:
                                f"liveliness on {topics.RECORDER_ALIVE} (killed, or see its log)")
 
     def _recorder_subscribed(self) -> bool:
-        """True once the recorder node is alive and subscribes to every topic of the experiment."""
+        """True once the recorder node is alive, subscribes to every topic of the experiment
+        and reports its subscriptions matched with every publisher of this node and of the
+        learner node on them (:data:`aimole_ros.topics.RECORDER_MATCHED`)."""
         if self._recorder_alive == 0:
             return False
+        recorder = self._recorder_node.lstrip("/")
         for topic in topics.EXPERIMENT_TOPICS:
             nodes = {info.node_name for info in self.get_subscriptions_info_by_topic(topic)}
-            if self._recorder_node.lstrip("/") not in nodes:
+            if recorder not in nodes:
                 return False
+        if recorder not in {info.node_name for info in
+                            self.get_publishers_info_by_topic(topics.RECORDER_MATCHED)}:
+            return False
+        for topic in topics.EXPERIMENT_TOPICS:
+            for name, namespace in ((self.get_name(), self.get_namespace()),
+                                    (self._learner_node, self.get_namespace())):
+                if not all(lists(self._reports[topics.RECORDER_MATCHED], topic, endpoint)
+                           for endpoint in node_publishers(self, topic, name, namespace)):
+                    return False
         return True
 
     def _watchdog_watching(self) -> bool:
@@ -105,11 +118,28 @@ class TrialExecution:
         if name not in {info.node_name for info in
                         self.get_publishers_info_by_topic(topics.WATCHDOG_WATCHING)}:
             return False
-        own = (self.get_name(), self.get_namespace())
-        mine = [endpoint_id(info.endpoint_gid) for info in
-                self.get_publishers_info_by_topic(topics.EFFORT_COMMANDS)
-                if (info.node_name, info.node_namespace) == own]
-        return bool(mine) and all(watches(self._watch_report, gid) for gid in mine)
+        mine = node_publishers(self, topics.EFFORT_COMMANDS, self.get_name(), self.get_namespace())
+        report = self._reports[topics.WATCHDOG_WATCHING]
+        return bool(mine) and all(lists(report, topics.EFFORT_COMMANDS, endpoint) for endpoint in mine)
+
+    def missing_peer(self) -> str | None:
+        """What of arm, learner, recorder and watchdog is not matched now, or None."""
+        realtime = self._timing == "realtime"  # states must arrive: a publisher may be a ghost
+        checks: dict[str, Callable[[], bool]] = {
+            "reset service": self._reset_client.service_is_ready,
+            "joint state publisher": lambda: self._state_sub.get_publisher_count() > 0 and (
+                not realtime or time.monotonic() - self._last_state_at <= self._robot_timeout),
+            "command subscriber": lambda: self._command_pub.get_subscription_count() > 0,
+            "learner (reference subscriber)": lambda: self._reference_pub.get_subscription_count() > 0,
+            "learner (trial result subscriber)": lambda: self._result_pub.get_subscription_count() > 0,
+            "learner (input trajectory publisher)": lambda: self._input_sub.get_publisher_count() > 0,
+        }
+        if self._recorder_node:
+            checks[f"recorder node {self._recorder_node!r}"] = self._recorder_subscribed
+        if self._watchdog_node:
+            checks[f"watchdog node {self._watchdog_node!r} watching the command publisher"] = \
+                self._watchdog_watching
+        return next((what for what, check in checks.items() if not check()), None)
 
     def _reset_arm(self) -> np.ndarray:
         """Reset (home) the arm and return its initial state."""

@@ -28,9 +28,10 @@ for every trial:
 Safety and trust during a trial (what ends it, with zero torque; which inputs and which other
 publishers are refused): :mod:`aimole_ros.trial_execution`.
 
-Before the first trial it waits up to ``startup_timeout`` until the arm, the learner and (if
-``recorder_node`` is set) the recorder are matched, (if ``watchdog_node`` is set) the watchdog
-reports its watch matched with the command publisher (:mod:`aimole_ros.watchdog_node`) and, in
+Before the first trial it waits up to ``startup_timeout`` until the arm and the learner are
+matched, (if ``recorder_node`` is set) the recorder reports its subscriptions matched with this
+node's and the learner's publishers (:mod:`aimole_ros.recorder_node`), (if ``watchdog_node`` is
+set) the watchdog reports its watch matched with the command publisher and, in
 realtime timing, joint states arrive (a killed driver's publisher stays on the graph until DDS's
 lease runs out); a second trial manager or learner on the graph (another experiment in the same
 ROS domain) stops it.
@@ -122,7 +123,8 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         self.startup_timeout = float(values["startup_timeout"])
         self._recorder_node = values["recorder_node"]
         self._watchdog_node = values["watchdog_node"]
-        self._watch_report = ""  # the watchdog's latest report (aimole_ros.watchdog.watch_report)
+        # the recorder's and the watchdog's latest reports (aimole_ros.matched_publishers)
+        self._reports = {topics.RECORDER_MATCHED: "", topics.WATCHDOG_WATCHING: ""}
         self._reset_service = values["reset_service"]
 
         self._received_states: list[np.ndarray] = []  # joint states since the last reset
@@ -162,8 +164,10 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         self._recorder_sub = None if not self._recorder_node else self.create_subscription(
             Empty, topics.RECORDER_ALIVE, lambda _: None, topics.RECORDER_ALIVE_QOS,
             event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_recorder_liveliness))
-        self._watchdog_sub = None if not self._watchdog_node else self.create_subscription(
-            String, topics.WATCHDOG_WATCHING, self._on_watch_report, topics.LATCHED_QOS)
+        self._report_subs = [self.create_subscription(
+            String, topic, lambda msg, topic=topic: self._reports.__setitem__(topic, msg.data),
+            topics.LATCHED_QOS) for topic, node in ((topics.RECORDER_MATCHED, self._recorder_node),
+                                                    (topics.WATCHDOG_WATCHING, self._watchdog_node)) if node]
         self._reset_client = self.create_client(Trigger, self._reset_service)
         if self.serving:
             self.motions = MotionServer(self)
@@ -201,7 +205,7 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         for publisher in (self._reference_pub, self._result_pub):
             self.destroy_publisher(publisher)
         for subscription in (self._state_sub, self._input_sub, self._progress_sub, self._recorder_sub,
-                             self._watchdog_sub):
+                             *self._report_subs):
             if subscription is not None:
                 self.destroy_subscription(subscription)
         self.destroy_client(self._reset_client)
@@ -242,9 +246,6 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         self._awaiting_first = False
         self._inputs[data.trial_index] = data
 
-    def _on_watch_report(self, msg: String) -> None:
-        self._watch_report = msg.data
-
     def _on_progress(self, msg: LearningProgress) -> None:
         if self._reference is not None and msg.reference_name == self._reference.name:
             self.progress[int(msg.trial_index)] = msg
@@ -268,25 +269,6 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         """Command zero torque on every joint (only while active: else nothing is sent)."""
         if self._active:
             self._command_pub.publish(effort_command_msg(np.zeros(len(self.joint_names))))
-
-    def missing_peer(self) -> str | None:
-        """What of arm, learner, recorder and watchdog is not matched now, or None."""
-        realtime = self._timing == "realtime"  # states must arrive: a publisher may be a ghost
-        checks: dict[str, Callable[[], bool]] = {
-            "reset service": self._reset_client.service_is_ready,
-            "joint state publisher": lambda: self._state_sub.get_publisher_count() > 0 and (
-                not realtime or time.monotonic() - self._last_state_at <= self._robot_timeout),
-            "command subscriber": lambda: self._command_pub.get_subscription_count() > 0,
-            "learner (reference subscriber)": lambda: self._reference_pub.get_subscription_count() > 0,
-            "learner (trial result subscriber)": lambda: self._result_pub.get_subscription_count() > 0,
-            "learner (input trajectory publisher)": lambda: self._input_sub.get_publisher_count() > 0,
-        }
-        if self._recorder_node:
-            checks[f"recorder node {self._recorder_node!r}"] = self._recorder_subscribed
-        if self._watchdog_node:
-            checks[f"watchdog node {self._watchdog_node!r} watching the command publisher"] = \
-                self._watchdog_watching
-        return next((what for what, check in checks.items() if not check()), None)
 
     def other_experiment(self) -> str | None:
         """Why not to start: another experiment's nodes on the graph (None: this one is alone)."""

@@ -6,69 +6,14 @@ commands and joint states after it are what was applied and measured, and a tria
 it. When the process that streams the torques dies, :meth:`TrialInProgress.needs_zero` says
 whether the arm is left holding a non-zero torque, and :meth:`TrialInProgress.aborted_trial`
 gives the record of the cut trial that the watchdog publishes in its place.
-
-The watchdog also reports which command publishers its watch is matched with
-(:data:`aimole_ros.topics.WATCHDOG_WATCHING`): :func:`watch_report` writes the report from their
-:func:`endpoint_id`, and :func:`watches` reads it on the trial manager's side.
 """
 
 from __future__ import annotations
-
-from typing import Iterable, Sequence
 
 import numpy as np
 
 from aimole_ros.conversions import InputTrajectoryData, TrialData, joint_state_names
 from aimole_ros.safety import padded_inputs, padded_states
-
-
-def endpoint_id(gid: Sequence[int]) -> str:
-    """Text form of a DDS endpoint's GID, as the graph gives it (``TopicEndpointInfo.endpoint_gid``).
-
-    Parameters
-    ----------
-    gid : sequence of int
-        The GID's bytes.
-
-    Returns
-    -------
-    str
-        The bytes in hexadecimal, joined by dots (as rclpy prints a GID).
-    """
-    return ".".join(f"{byte:02x}" for byte in gid)
-
-
-def watch_report(endpoints: Iterable[str]) -> str:
-    """The watchdog's report of the command publishers its watch is matched with.
-
-    Parameters
-    ----------
-    endpoints : iterable of str
-        Their :func:`endpoint_id`.
-
-    Returns
-    -------
-    str
-        One endpoint id per line, sorted, without repeats (empty: none).
-    """
-    return "\n".join(sorted(set(endpoints)))
-
-
-def watches(report: str, endpoint: str) -> bool:
-    """True if a watchdog's report lists a command publisher.
-
-    Parameters
-    ----------
-    report : str
-        The report (:func:`watch_report`).
-    endpoint : str
-        The publisher's :func:`endpoint_id`.
-
-    Returns
-    -------
-    bool
-    """
-    return bool(endpoint) and endpoint in report.splitlines()
 
 
 class TrialInProgress:

@@ -20,9 +20,8 @@ the trial in progress (:class:`aimole_ros.watchdog.TrialInProgress`).
 DDS reports the death only of a publisher the watch is matched with, and discovery matches each
 pair of endpoints on its own (on a loaded machine seconds after the processes start). So the
 watchdog publishes, latched on ``/aimole/watchdog_watching``, the endpoint ids of the command
-publishers of other nodes that its graph shows with a QoS its watch matches, whenever that set
-changes (:func:`aimole_ros.watchdog.watch_report`; a publisher the graph shows is listed once the
-watch's DDS match count covers it); a trial manager whose ``watchdog_node`` is
+publishers of other nodes its watch is matched with, whenever that set changes
+(:mod:`aimole_ros.matched_publishers`); a trial manager whose ``watchdog_node`` is
 set streams no trial before its own command publisher is in it.
 
 On a real arm this node is a second line only: the arm's own controller must stop on a command
@@ -39,7 +38,7 @@ from rclpy.event_handler import (QoSLivelinessChangedInfo, QoSSubscriptionMatche
                                  SubscriptionEventCallbacks)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import LivelinessPolicy, QoSCompatibility, QoSProfile, qos_check_compatible
+from rclpy.qos import LivelinessPolicy, QoSProfile
 from scara_task import JOINT_NAMES
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
@@ -49,7 +48,8 @@ from aimole_ros.conversions import (MessageError, effort_command_msg, input_traj
                                     joint_state_sample, trial_result_to_msg)
 from aimole_ros.node_main import run_node
 from aimole_ros.parameters import Param, declare_parameters
-from aimole_ros.watchdog import TrialInProgress, endpoint_id, watch_report
+from aimole_ros.matched_publishers import matched_publishers, report_text
+from aimole_ros.watchdog import TrialInProgress
 
 NODE_NAME = "watchdog"
 # Longest wait for the readers to acknowledge the zero command and the aborted record [s].
@@ -117,26 +117,16 @@ class WatchdogNode(Node):
         self._report_watched()
 
     def _report_watched(self) -> None:
-        """Publish the command publishers the watch is matched with, when they changed.
-
-        The graph names the publishers; a publisher the graph shows before DDS has matched it
-        with the watch (the graph and the matching are discovered separately) is reported only
-        once the watch's matched count covers every compatible publisher on the topic, this
-        node's own included.
-        """
-        own = (self.get_name(), self.get_namespace())
-        compatible = [info for info in self.get_publishers_info_by_topic(topics.EFFORT_COMMANDS)
-                      if qos_check_compatible(info.qos_profile, self._watch_qos)[0]
-                      != QoSCompatibility.ERROR]
-        others = {endpoint_id(info.endpoint_gid) for info in compatible
-                  if (info.node_name, info.node_namespace) != own}
-        if self._watch_sub.get_publisher_count() < len(compatible):
-            others &= set((self._watching or "").splitlines())  # keep, add nothing unmatched
-        report = watch_report(others)
+        """Publish the command publishers the watch is matched with, when they changed
+        (:func:`aimole_ros.matched_publishers.matched_publishers`)."""
+        previous = [line.split(" ", 1)[1] for line in (self._watching or "").splitlines()]
+        matched = matched_publishers(self, topics.EFFORT_COMMANDS, self._watch_qos,
+                                     self._watch_sub.get_publisher_count(), previous)
+        report = report_text((topics.EFFORT_COMMANDS, endpoint) for endpoint in matched)
         if report != self._watching:
             self._watching = report
             self._watching_pub.publish(String(data=report))
-            count = len(report.splitlines())
+            count = len(matched)
             self.get_logger().info(f"matched with {count} command publisher{'s' * (count != 1)}")
 
     def _on_command(self, msg: Float64MultiArray) -> None:
