@@ -13,6 +13,7 @@ import rclpy  # noqa: E402  (required: a missing one must fail, not skip)
 from aimole_ros import learner_node, recorder_node, trial_plan  # noqa: E402
 from aimole_ros.parameters import Param, declare_parameters  # noqa: E402
 from aimole_ros.safety import SafetyLimits  # noqa: E402
+from scara_task import REFERENCE_NAMES, ArmSpec  # noqa: E402
 
 
 def _run(module: str, *ros_args: str) -> subprocess.CompletedProcess:
@@ -72,3 +73,17 @@ def test_references_outside_the_joint_range_are_refused():
                                          narrow)
     with pytest.raises(ValueError, match="unknown references"):
         trial_plan.experiment_references(["nope"], 0.01, 0.0, ("joint1", "joint2"), narrow)
+
+
+def test_built_in_references_beyond_the_speed_and_acceleration_limits_are_refused():
+    arm = ArmSpec()
+    limits = SafetyLimits(("joint1", "joint2"), np.array(arm.torque_limits), np.array(arm.joint_lower),
+                          np.array(arm.joint_upper), 0.5)
+    references = trial_plan.experiment_references(REFERENCE_NAMES, 0.01, 0.5, ("joint1", "joint2"),
+                                                  limits, arm)
+    assert [reference.name for reference in references] == list(REFERENCE_NAMES)
+    gentle = ArmSpec(acceleration_limits=(10.0, 200.0))  # the 3 s sweep needs 14.8 rad/s^2
+    with pytest.raises(ValueError, match=r"workspace_sweep at sample \d+: joint 1 acceleration "
+                       r"[\d.]+ rad/s\^2 is above the arm's limit 10 rad/s\^2"):
+        trial_plan.experiment_references(["workspace_sweep"], 0.01, 3.0, ("joint1", "joint2"),
+                                         limits, gentle)

@@ -127,6 +127,9 @@ def test_the_torque_node_commands_nothing_unless_active(rig):
 @pytest.mark.parametrize("goal, reason", [
     (_goal("wide", _trajectory(SWEEP * 3.0), 2), "leaves the range of joint"),
     (_goal("slow", _trajectory(SWEEP, sample_time=0.02), 2), "the rig at 0.01 s"),
+    # the 3 s sweep in 0.6 s: five times its speed
+    (_goal("fast", _trajectory(reference_motions(SAMPLE_TIME)["workspace_sweep"][4::5]), 2),
+     "fast' at sample 5: joint 2 speed 13.445 rad/s is above the arm's limit 12.6 rad/s"),
     (_goal("elbow", _trajectory(SWEEP, joints=("joint1", "elbow")), 2), "do not match"),
     (_goal("", _trajectory(SWEEP), 2), "motion_name is empty"),
     (_goal("none", _trajectory(SWEEP), 0), "trial_budget must be at least 1"),

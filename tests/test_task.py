@@ -74,6 +74,53 @@ def test_reference_motions_are_within_the_joint_range_and_checked():
         check_reference(np.full((3, 2), np.nan))
 
 
+@pytest.mark.parametrize("sample_time", [0.01, 0.002, 0.001])
+@pytest.mark.parametrize("duration", [0.5, 0.7, 1.0, 1.5, 2.0, 2.9, 3.0, 4.5, 6.0])
+def test_the_built_in_motions_are_within_the_speed_and_acceleration_limits_at_every_duration(
+        duration, sample_time):
+    arm = ArmSpec()
+    for name, motion in reference_motions(sample_time, duration).items():
+        path = np.vstack([HOME_POSE, motion])
+        speed = np.abs(np.diff(path, axis=0)).max(axis=0) / sample_time
+        acceleration = np.abs(np.diff(path, 2, axis=0)).max(axis=0) / sample_time**2
+        assert np.all(speed <= arm.speed_limits) and np.all(acceleration <= arm.acceleration_limits), \
+            (name, speed, acceleration)
+        np.testing.assert_array_equal(check_reference(motion, arm, name, sample_time), motion)
+
+
+def test_short_trials_cover_the_square_of_their_share_of_the_default_duration():
+    full = reference_motions(0.01)
+    short = reference_motions(0.01, 1.5)  # (1.5 / 3)^2 = 1/4 of every distance
+    sweep = full["workspace_sweep"][1::2] - HOME_POSE  # the same phases of the trial
+    np.testing.assert_allclose(short["workspace_sweep"] - HOME_POSE, sweep / 4.0, atol=1e-12)
+    home_tip = forward_kinematics(np.asarray(HOME_POSE))
+    reach = np.linalg.norm(forward_kinematics(full["reach_and_inject"]) - home_tip, axis=1).max()
+    shorter = np.linalg.norm(forward_kinematics(short["reach_and_inject"]) - home_tip, axis=1).max()
+    assert shorter == pytest.approx(reach / 4.0, rel=1e-3)
+
+
+def test_a_reference_too_fast_for_the_arm_is_refused_with_the_sample_and_the_limit():
+    sweep = reference_motions(0.01)["workspace_sweep"]
+    arm = ArmSpec()
+    np.testing.assert_array_equal(check_reference(sweep, arm, "sweep", 0.01), sweep)
+    # the 3 s sweep played in 0.6 s: five times the speed, 25 times the acceleration
+    with pytest.raises(ValueError, match=r"sweep at sample \d+: joint 2 speed [\d.]+ rad/s is "
+                       r"above the arm's limit 12.6 rad/s"):
+        check_reference(sweep, arm, "sweep", 0.002)
+    with pytest.raises(ValueError, match=r"sweep at sample \d+: joint 1 acceleration [\d.]+ "
+                       r"rad/s\^2 is above the arm's limit 50 rad/s\^2"):
+        check_reference(sweep, ArmSpec(speed_limits=(100.0, 100.0)), "sweep", 0.002)
+    with pytest.raises(ValueError, match=r"sweep at sample \d+: joint 1 speed [\d.]+ rad/s is "
+                       r"above the arm's limit 2 rad/s"):
+        check_reference(sweep, ArmSpec(speed_limits=(2.0, 12.6)), "sweep", 0.01)
+    with pytest.raises(ValueError, match=r"sweep at sample 0: the path does not start at rest: "
+                       r"joint 2 moves 0.0199\d rad in the first 0.01 s, from rest it moves at "
+                       r"most 0.01 rad"):
+        check_reference(sweep + [0.0, 0.02], arm, "sweep", 0.01)
+    # without a sample time only the joint range is checked (the learner's own inputs, say)
+    np.testing.assert_array_equal(check_reference(sweep + [0.0, 0.01], arm, "sweep"), sweep + [0.0, 0.01])
+
+
 def test_forward_kinematics_accepts_any_geometry():
     tip = forward_kinematics(np.zeros(2), ArmSpec(link_lengths=(0.3, 0.1)))
     np.testing.assert_allclose(tip, [0.4, 0.0])

@@ -13,7 +13,9 @@ A goal that the rig cannot run is **accepted and aborted at once** with ``succes
 ``message`` ``"refused: <reason>"``, and the reason is logged: rclpy's goal response carries no
 text, so this is how every client (``ros2 action send_goal`` included) sees why. Refused are:
 a node that is not active, another goal still running and a bad goal (empty name, budget 0, a
-negative target, a reference whose joints, sampling or joint range do not fit the rig;
+negative target, a reference whose joints, sampling or joint range do not fit the rig or that
+is too fast for the arm (``joint_speed_limits``, ``joint_acceleration_limits``, from rest at
+the home pose);
 :func:`aimole_ros.conversions.motion_goal_from_msg`); a goal for an arm that is not ready (no
 joint state publisher, no reset service, no learner, no recorder when one is required) is
 refused once the trial manager's ``startup_timeout`` has passed without them (just after start,

@@ -37,10 +37,10 @@ PARAMETERS = (
     Param("torque_limits", list(_ARM.torque_limits), "largest torque per joint [N m]"),
     Param("joint_lower_limits", list(_ARM.joint_lower), "allowed joint range, low end [rad]"),
     Param("joint_upper_limits", list(_ARM.joint_upper), "allowed joint range, high end [rad]"),
-    Param("joint_speed_limits", list(_ARM.speed_limits), "largest joint speed a motion file "
-          "may ask for [rad/s]"),
+    Param("joint_speed_limits", list(_ARM.speed_limits), "largest joint speed a motion "
+          "(built-in, file or goal) may ask for [rad/s]"),
     Param("joint_acceleration_limits", list(_ARM.acceleration_limits), "largest joint "
-          "acceleration a motion file may ask for [rad/s^2]"),
+          "acceleration a motion (built-in, file or goal) may ask for [rad/s^2]"),
     Param("reference_joint_margin", _ARM.joint_margin, "how far inside the joint range a motion "
           "file must stay [rad]", 0.0),
     Param("tracking_error_margin", 0.5, "tolerated beyond the reference's excursion [rad]", 1e-6),
@@ -91,7 +91,7 @@ def planning_arm(values: dict) -> ArmSpec:
 def experiment_references(names: list[str], sample_time: float, duration: float,
                           joint_names: tuple[str, ...], limits: SafetyLimits,
                           arm: ArmSpec | None = None) -> list[Reference]:
-    """The reference motions for this experiment, checked against the joint range.
+    """The reference motions for this experiment, checked against the joint range and limits.
 
     Parameters
     ----------
@@ -107,8 +107,9 @@ def experiment_references(names: list[str], sample_time: float, duration: float,
     limits : SafetyLimits
         Joint range the references must stay in.
     arm : ArmSpec, optional
-        Speed and acceleration limits and joint margin for motion files (:func:`planning_arm`);
-        the task's defaults if omitted. The joint range is always that of ``limits``.
+        Speed and acceleration limits of every motion and joint margin of motion files
+        (:func:`planning_arm`); the task's defaults if omitted. The joint range is always that
+        of ``limits``.
 
     Returns
     -------
@@ -117,8 +118,10 @@ def experiment_references(names: list[str], sample_time: float, duration: float,
     Raises
     ------
     ValueError
-        On an unknown name, two motions of one name, or a motion file that fails its checks
-        (:class:`scara_task.ReferenceFileError`) or has another sample time.
+        On an unknown name, two motions of one name, a built-in motion outside the joint range
+        or the speed and acceleration limits (:func:`scara_task.check_reference`), or a motion
+        file that fails its checks (:class:`scara_task.ReferenceFileError`) or has another
+        sample time.
     """
     motions = reference_motions(sample_time, duration if duration > 0.0 else None)
     unknown = [name for name in names if not is_motion_file(name) and name not in motions]
@@ -137,7 +140,7 @@ def experiment_references(names: list[str], sample_time: float, duration: float,
                                  f"trial manager runs at {sample_time:g} s (sample_time)")
             name, positions = loaded.name, loaded.positions
         else:
-            name, positions = entry, check_reference(motions[entry], arm, entry)
+            name, positions = entry, check_reference(motions[entry], arm, entry, sample_time)
         if name in (ref.name for ref in references):
             raise ValueError(f"two reference motions are named {name!r}")
         references.append(Reference(name, joint_names, sample_time, positions))

@@ -9,6 +9,7 @@ Pure numpy; neither ROS nor the simulator is needed.
 from .arm import HOME_POSE, JOINT_NAMES, ArmSpec, Geometry
 from .kinematics import forward_kinematics, inverse_kinematics, tip_jacobian, workspace_radius
 from .metrics import tip_distance_mm, tip_error_mm
+from .motion_limits import motion_limit_violation
 from .reference_files import (FileReference, ReferenceFileError, continuous_inverse_kinematics,
                               load_reference_file, read_csv_rows, uniform_sample_time)
 from .references import DEFAULT_DURATION, REFERENCE_NAMES, check_reference, reference_motions
@@ -27,6 +28,7 @@ __all__ = [
     "forward_kinematics",
     "inverse_kinematics",
     "load_reference_file",
+    "motion_limit_violation",
     "read_csv_rows",
     "reference_motions",
     "tip_distance_mm",

@@ -24,7 +24,8 @@ the file's stem. Every check names the file line (the header is line 1) and the 
 - a tip path inside the arm's reach;
 - the joint angles :attr:`~scara_task.ArmSpec.joint_margin` inside the joint range, and joint
   speeds and accelerations (finite differences) within the arm's ``speed_limits`` and
-  ``acceleration_limits``.
+  ``acceleration_limits`` (:func:`scara_task.motion_limit_violation`, the check that built-in
+  motions and action goals pass too).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ import numpy as np
 
 from .arm import HOME_POSE, JOINT_NAMES, ArmSpec
 from .kinematics import forward_kinematics, inverse_kinematics
+from .motion_limits import motion_limit_violation
 
 #: Largest distance of the first row from the home pose, per joint [rad].
 HOME_TOLERANCE_RAD = 1e-3
@@ -240,8 +242,8 @@ def uniform_sample_time(path: str | os.PathLike[str], t: np.ndarray, lines: Sequ
     return float(f"{step:.12g}")
 
 
-def _check_start(path: Path, q: np.ndarray, tip: np.ndarray | None, sample_time: float,
-                 lines: list[int], joint_names: Sequence[str], spec: ArmSpec) -> None:
+def _check_start(path: Path, q: np.ndarray, tip: np.ndarray | None, lines: list[int],
+                 joint_names: Sequence[str], spec: ArmSpec) -> None:
     home = np.asarray(HOME_POSE)
     if tip is not None:
         home_tip = forward_kinematics(home, spec)
@@ -258,16 +260,6 @@ def _check_start(path: Path, q: np.ndarray, tip: np.ndarray | None, sample_time:
             path, lines[0], f"{joint_names[joint]} starts {offset[joint]:+.4f} rad from the home "
             f"pose {home[joint]:.4f} rad; the path must start there (within "
             f"{HOME_TOLERANCE_RAD:g} rad)")
-    # From rest, the arm covers at most a t^2 / 2 in the first sample at its acceleration limit.
-    step = np.abs(q[1] - q[0])
-    reach = 0.5 * np.asarray(spec.acceleration_limits) * sample_time**2
-    joint = int(np.argmax(step / reach))
-    if step[joint] > reach[joint]:
-        raise ReferenceFileError(
-            path, lines[1], f"the path does not start at rest: {joint_names[joint]} moves "
-            f"{step[joint]:.4g} rad in the first {sample_time:g} s, from rest it moves at most "
-            f"{reach[joint]:.4g} rad (acceleration limit {spec.acceleration_limits[joint]:g} "
-            "rad/s^2)")
 
 
 def _check_limits(path: Path, q: np.ndarray, sample_time: float, lines: list[int],
@@ -280,15 +272,9 @@ def _check_limits(path: Path, q: np.ndarray, sample_time: float, lines: list[int
         raise ReferenceFileError(
             path, lines[n], f"{joint_names[j]} at {q[n, j]:.4f} rad is outside [{low[j]:.4f}, "
             f"{high[j]:.4f}] rad (the joint range less a margin of {spec.joint_margin:g} rad)")
-    for order, limits, what, unit in ((1, spec.speed_limits, "speed", "rad/s"),
-                                      (2, spec.acceleration_limits, "acceleration", "rad/s^2")):
-        rate = np.diff(q, n=order, axis=0) / sample_time**order
-        over = np.argwhere(np.abs(rate) > np.asarray(limits))
-        if over.size:
-            n, j = over[0]
-            raise ReferenceFileError(
-                path, lines[n + order], f"{joint_names[j]} {what} {abs(rate[n, j]):.3f} {unit} "
-                f"is above the arm's limit {limits[j]:g} {unit}")
+    violation = motion_limit_violation(q, sample_time, spec, joint_names)
+    if violation is not None:
+        raise ReferenceFileError(path, lines[violation[0]], violation[1])
 
 
 def load_reference_file(path: str | os.PathLike[str], spec: ArmSpec | None = None,
@@ -335,6 +321,6 @@ def load_reference_file(path: str | os.PathLike[str], spec: ArmSpec | None = Non
                 f"{radius[n]:.4f} m from the base axis, the arm reaches [{abs(l1 - l2):.4f}, "
                 f"{l1 + l2:.4f}] m")
         values = continuous_inverse_kinematics(tip, spec)
-    _check_start(path, values, tip, sample_time, lines, joint_names, spec)
+    _check_start(path, values, tip, lines, joint_names, spec)
     _check_limits(path, values, sample_time, lines, joint_names, spec)
     return FileReference(path.stem, sample_time, values[1:].copy(), space)

@@ -5,8 +5,8 @@ serves every motion, and they differ by an order of magnitude in amplitude and s
 
 ``workspace_sweep``
     Large and slow: link 1 swings about +-1.6 rad while the elbow opens to near full reach
-    (0.40 m) and closes again; one period over the trial (0.33 Hz at 3 s; trials shorter than
-    3 s sweep proportionally less). Covers the outer workspace on both sides.
+    (0.40 m) and closes again; one period over the trial (0.33 Hz at 3 s). Covers the outer
+    workspace on both sides.
 ``reach_and_inject``
     Medium: a point-to-point reach to an injection site near the inner workspace (0.19 m from
     the base axis), a slow 10 mm straight-line needle advance in task space, a dwell while the
@@ -14,6 +14,12 @@ serves every motion, and they differ by an order of magnitude in amplitude and s
 ``fast_small_circles``
     Small and fast: the tip draws 8 mm radius circles at 2.5 Hz next to the home position, the
     radius faded in and out smoothly.
+
+The sweep and the reach take the whole trial; in trials shorter than the default 3 s they cover
+the part ``(duration / 3 s)^2`` of their distances (the sweep its angles, the reach every tip
+distance from the home position), so that their accelerations stay about those of the 3 s
+motion, within the arm's planning limits (:class:`ArmSpec`) at every duration.
+The circles keep their radius and frequency at every duration.
 
 Every segment uses the minimum-jerk blend ``10 s^3 - 15 s^4 + 6 s^5`` or a product of sines
 with zero velocity and acceleration at its ends, so the torques needed are continuous.
@@ -28,6 +34,7 @@ import math
 import numpy as np
 
 from .kinematics import forward_kinematics, inverse_kinematics
+from .motion_limits import motion_limit_violation
 from .validation import as_finite_array
 from .arm import HOME_POSE, ArmSpec, Geometry
 
@@ -51,10 +58,15 @@ def _blend(s: np.ndarray) -> np.ndarray:
     return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
+def _short_trial_scale(duration: float) -> float:
+    """How much of its distance a motion covers in a trial of ``duration``: all of it from
+    the default duration on, below it ``(duration / DEFAULT_DURATION)^2``, so that the
+    accelerations (distance / duration^2) stay those of the default-duration motion."""
+    return min(1.0, (duration / DEFAULT_DURATION) ** 2)
+
+
 def _workspace_sweep(tau: np.ndarray, home: np.ndarray, duration: float) -> np.ndarray:
-    # Shorter trials sweep proportionally less, so the torque (amplitude / duration^2) stays
-    # within the motor limits with margin.
-    scale = min(1.0, duration / DEFAULT_DURATION)
+    scale = _short_trial_scale(duration)
     # sin(2 pi tau) sin^2(pi tau) swings one way then the other and peaks at 3 sqrt(3) / 8.
     swing = np.sin(2.0 * math.pi * tau) * np.sin(math.pi * tau) ** 2 / (3.0 * math.sqrt(3.0) / 8.0)
     opening = _blend(4.0 * tau) - _blend(4.0 * tau - 3.0)  # open over the middle half
@@ -62,9 +74,15 @@ def _workspace_sweep(tau: np.ndarray, home: np.ndarray, duration: float) -> np.n
                      home[1] - scale * _SWEEP_ELBOW * opening], axis=-1)
 
 
-def _reach_and_inject(tau: np.ndarray, home: np.ndarray, params: Geometry) -> np.ndarray:
-    site = np.asarray(_INJECTION_SITE)
-    approach = site * (1.0 - _INJECTION_DEPTH / np.linalg.norm(site))
+def _reach_and_inject(tau: np.ndarray, home: np.ndarray, params: Geometry,
+                      duration: float) -> np.ndarray:
+    full_site = np.asarray(_INJECTION_SITE)
+    full_approach = full_site * (1.0 - _INJECTION_DEPTH / np.linalg.norm(full_site))
+    # Shorter trials move the tip a scaled part of the way along every segment.
+    home_tip = forward_kinematics(home, params)
+    scale = _short_trial_scale(duration)
+    site = home_tip + scale * (full_site - home_tip)
+    approach = home_tip + scale * (full_approach - home_tip)
     q_approach = inverse_kinematics(approach, params)
     t0, t1, t2, t3, t4, t5 = _INJECT_PHASES
     q = np.empty(tau.shape + (2,))
@@ -97,8 +115,8 @@ def reference_motions(sample_time: float = 0.01, duration: float | None = None,
         Sample time of the trial (s).
     duration : float, optional
         Trial length (s), 3 s by default; at least 0.5 s. The sweep and the reach scale their
-        timing with it (the sweep also its amplitude below 3 s), the circles keep their
-        frequency.
+        timing with it and, below 3 s, their distances with its square (module notes); the
+        circles keep their radius and frequency.
     params : ArmSpec or sim_scara.ScaraParams, optional
         Arm geometry (for the task-space segments); the default arm if omitted.
 
@@ -122,13 +140,13 @@ def reference_motions(sample_time: float = 0.01, duration: float | None = None,
     home = np.asarray(HOME_POSE)
     return {
         "workspace_sweep": _workspace_sweep(tau, home, duration),
-        "reach_and_inject": _reach_and_inject(tau, home, params),
+        "reach_and_inject": _reach_and_inject(tau, home, params, duration),
         "fast_small_circles": _fast_small_circles(tau, home, params, duration),
     }
 
 
 def check_reference(reference: np.ndarray, spec: ArmSpec | None = None,
-                    name: str = "reference") -> np.ndarray:
+                    name: str = "reference", sample_time: float | None = None) -> np.ndarray:
     """Check that a joint-space reference is one the arm can be asked to follow.
 
     Parameters
@@ -136,9 +154,12 @@ def check_reference(reference: np.ndarray, spec: ArmSpec | None = None,
     reference : array_like, shape (N, 2)
         Joint angles [rad], row ``n`` the pose at ``(n + 1) * sample_time``.
     spec : ArmSpec, optional
-        Joint range to respect; the default arm's if omitted.
+        Joint range, speed and acceleration limits to respect; the default arm's if omitted.
     name : str
         What the reference is called, for the error message.
+    sample_time : float, optional
+        Sample time [s]. If given, the motion from rest at the home pose must also stay within
+        the speed and acceleration limits (:func:`scara_task.motion_limit_violation`).
 
     Returns
     -------
@@ -148,7 +169,8 @@ def check_reference(reference: np.ndarray, spec: ArmSpec | None = None,
     Raises
     ------
     ValueError
-        If it is not finite, not ``(N, 2)`` with ``N >= 1``, or leaves the joint range.
+        If it is not finite, not ``(N, 2)`` with ``N >= 1``, leaves the joint range or, with a
+        sample time, does not start at rest at the home pose or is too fast for the arm.
     """
     spec = spec or ArmSpec()
     reference = as_finite_array(reference, name, last_dim=2, ndim=2)
@@ -161,4 +183,10 @@ def check_reference(reference: np.ndarray, spec: ArmSpec | None = None,
         raise ValueError(f"{name} leaves the range of joint {joint + 1} at sample {n}: "
                          f"{reference[n, joint]:.4f} rad not in [{low[joint]:.4f}, "
                          f"{high[joint]:.4f}]")
+    if sample_time is not None:
+        path = np.vstack([HOME_POSE, reference])
+        violation = motion_limit_violation(path, sample_time, spec,
+                                           [f"joint {j + 1}" for j in range(2)])
+        if violation is not None:
+            raise ValueError(f"{name} at sample {violation[0] - 1}: {violation[1]}")
     return reference

@@ -60,7 +60,8 @@ def motion_goal_from_msg(goal: LearnMotion.Goal, joint_names: tuple[str, ...],
     sample_time : float
         The rig's sample time [s]; the reference's points must be spaced by it.
     arm : scara_task.ArmSpec
-        The joint range the reference must stay in.
+        The joint range the reference must stay in, and the speed and acceleration limits its
+        motion from rest at the home pose must respect.
 
     Returns
     -------
@@ -88,7 +89,7 @@ def motion_goal_from_msg(goal: LearnMotion.Goal, joint_names: tuple[str, ...],
     if abs(reference.sample_time - sample_time) > 1e-9:
         raise MessageError(f"reference {name!r} is sampled at {reference.sample_time} s, the "
                            f"rig at {sample_time} s")
-    positions = check_reference(reference.positions, arm, f"reference {name!r}")
+    positions = check_reference(reference.positions, arm, f"reference {name!r}", sample_time)
     return MotionGoal(Reference(name, joint_names, sample_time, positions),
                       int(goal.trial_budget), target)
 
