@@ -19,3 +19,17 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["ROS_DOMAIN_ID"] = os.environ.get(
     "AIMOLE_TEST_DOMAIN_ID", str(TEST_DOMAINS[os.getpid() % len(TEST_DOMAINS)])
 )
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    """Print the failure behind every rerun (pytest-rerunfailures shows only the last attempt's),
+    so a test that failed once under load says why in the CI log."""
+    reruns = [report for report in terminalreporter.stats.get("rerun", []) if report.longrepr]
+    if reruns:
+        terminalreporter.write_sep("=", "failures that were rerun")
+        for report in reruns:
+            terminalreporter.write_sep("_", report.nodeid)
+            terminalreporter.write_line(report.longreprtext)
+            for name, content in report.sections:  # captured output and logs of the attempt
+                terminalreporter.write_sep("-", name)
+                terminalreporter.write_line(content)

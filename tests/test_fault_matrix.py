@@ -599,19 +599,24 @@ def test_a_non_finite_joint_state_mid_trial_aborts_at_zero_torque(tmp_path):
 def test_recorder_killed_while_it_checkpoints_keeps_every_closed_split(tmp_path):
     """The recorder closes a split every 50 ms (split_period), so a SIGKILL mid-trial lands in or
     next to a checkpoint; its heartbeat's liveliness lease runs out and the trial manager aborts
-    the trial nobody records (the running one, or the next if that ended within the lease)."""
+    the trial nobody records (the running one, or the next if that ended within the lease).
+
+    The run plans more trials than the kill ever lets it reach: lockstep trials are short, and
+    with only a few planned, all of them could end while this (loaded) test process is still
+    seeing trial 0 reach the bag, leaving no trial to kill the recorder in."""
     bag_dir = tmp_path / "bag"
+    planned = 12
     with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
         commands = Commands(probe)
         results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
         recorder = nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir),
                                     split_period=0.05)
         nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
-        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
+        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=planned)
         nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
-                         references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
-                         recorder_node="recorder")
-        # once trial 0 is in a closed split (the recorder's checkpoint), mid-trial 1
+                         references=["workspace_sweep"], trials_per_reference=planned,
+                         duration=2.0, recorder_node="recorder")
+        # once trial 0 is in a closed split (the recorder's checkpoint), mid-trial 1 or later
         assert probe.spin_until(lambda: _recorded(bag_dir, topics.TRIAL_RESULT) >= 1, 180.0), \
             nodes.log("recorder")
         after_trial_0 = len(commands.received)
@@ -631,7 +636,7 @@ def test_recorder_killed_while_it_checkpoints_keeps_every_closed_split(tmp_path)
     assert Bag(bag_dir).message_count > 0  # killed in a split or between two, it opens
     assert not (bag_dir / "metadata.yaml.tmp").exists()
     kept = _bag_dir(bag_dir)[topics.TRIAL_RESULT]  # rosbags opens what metadata.yaml lists
-    assert [r.trial_index for r in kept] == list(range(len(kept))) and len(kept) >= 1
+    assert [r.trial_index for r in kept] == list(range(len(kept))) and 1 <= len(kept) < planned
     assert not any(r.aborted for r in kept)
     fault_log.record(
         "11_recorder_killed_at_checkpoint", "recorder SIGKILLed mid-trial (lockstep) while splitting every 50 ms",
