@@ -10,15 +10,19 @@ rclpy gives a subscription's matched *count* only, and the graph the publishers'
 GIDs); the two are discovered separately. :func:`matched_publishers` therefore adds a publisher
 the graph shows only once the count covers every publisher on the topic that the subscription's
 QoS can match. A report is one ``<topic> <endpoint id>`` line per publisher (:func:`report_text`,
-:func:`lists`).
+:func:`lists`); :class:`MatchedReport` publishes one for a node's subscriptions.
 """
 
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+from typing import Iterable, Mapping, Sequence
 
 from rclpy.node import Node
 from rclpy.qos import QoSCompatibility, QoSProfile, qos_check_compatible
+from rclpy.subscription import Subscription
+from std_msgs.msg import String
+
+from aimole_ros import topics
 
 
 def endpoint_id(gid: Sequence[int]) -> str:
@@ -121,3 +125,51 @@ def matched_publishers(node: Node, topic: str, qos: QoSProfile, matched_count: i
     if matched_count < len(compatible):
         others &= set(previous)
     return others
+
+
+class MatchedReport:
+    """Publishes, latched on ``report_topic``, the publishers some subscriptions of a node are
+    matched with, each time that changes (:func:`matched_publishers`, :func:`report_text`).
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The subscribing node; the report's publisher is created on it.
+    report_topic : str
+        Where the report goes (``std_msgs/msg/String``, :data:`aimole_ros.topics.LATCHED_QOS`).
+    subscriptions : mapping of str to (Subscription, QoSProfile)
+        Per topic, the subscription and the QoS it was created with.
+
+    Attributes
+    ----------
+    matched : dict of str to set of str
+        Per topic, the endpoint ids of the last :meth:`update`.
+    """
+
+    def __init__(self, node: Node, report_topic: str,
+                 subscriptions: Mapping[str, tuple[Subscription, QoSProfile]]) -> None:
+        self._node = node
+        self._subscriptions = dict(subscriptions)
+        self.matched: dict[str, set[str]] = {topic: set() for topic in self._subscriptions}
+        self._published: str | None = None
+        self._publisher = node.create_publisher(String, report_topic, topics.LATCHED_QOS)
+
+    def update(self) -> bool:
+        """Read the graph and publish the report if it changed.
+
+        Returns
+        -------
+        bool
+            True if a changed report was published.
+        """
+        for topic, (subscription, qos) in self._subscriptions.items():
+            self.matched[topic] = matched_publishers(self._node, topic, qos,
+                                                     subscription.get_publisher_count(),
+                                                     self.matched[topic])
+        report = report_text((topic, endpoint) for topic, endpoints in self.matched.items()
+                             for endpoint in endpoints)
+        if report == self._published:
+            return False
+        self._published = report
+        self._publisher.publish(String(data=report))
+        return True

@@ -38,12 +38,12 @@ from datetime import datetime, timezone
 
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile
-from std_msgs.msg import Empty, String
+from std_msgs.msg import Empty
 
 from aimole_ros import topics
 from aimole_ros.bag import BagWriter, message_class
 from aimole_ros.disk_space import space_problem
-from aimole_ros.matched_publishers import matched_publishers, report_text
+from aimole_ros.matched_publishers import MatchedReport
 from aimole_ros.node_main import run_node
 from aimole_ros.parameters import Param, declare_parameters
 
@@ -84,34 +84,20 @@ class RecorderNode(Node):
         self.bag = BagWriter(bag_dir, topics.EXPERIMENT_TOPICS)
         self.trials_recorded = 0
         self.failure: str | None = None  # why recording stopped early
-        self._recorded = {}
-        for topic, (msg_type, qos) in topics.EXPERIMENT_TOPICS.items():
-            self._recorded[topic] = (self.create_subscription(
-                message_class(msg_type), topic, self._callback_for(topic), recording_qos(qos),
-                raw=True), recording_qos(qos))
+        subscriptions = {}
+        for topic, (msg_type, offered) in topics.EXPERIMENT_TOPICS.items():
+            qos = recording_qos(offered)
+            subscriptions[topic] = (self.create_subscription(
+                message_class(msg_type), topic, self._callback_for(topic), qos, raw=True), qos)
         # which publishers each subscription is matched with (aimole_ros.matched_publishers)
-        self._matched: dict[str, set[str]] = {topic: set() for topic in self._recorded}
-        self._report: str | None = None
-        self._report_pub = self.create_publisher(String, topics.RECORDER_MATCHED, topics.LATCHED_QOS)
-        self.create_timer(_REPORT_PERIOD_S, self._report_matched)
+        self._matched = MatchedReport(self, topics.RECORDER_MATCHED, subscriptions)
+        self.create_timer(_REPORT_PERIOD_S, self._matched.update)
         # Alive while this process is: the trial manager stops when the lease runs out.
         self._heartbeat = self.create_publisher(Empty, topics.RECORDER_ALIVE, topics.RECORDER_ALIVE_QOS)
         self.create_timer(values["split_period"], lambda: self._guarded(self.bag.split))
         self.create_timer(values["space_check_period"], self._check_space)
         self.get_logger().info(
             f"recording {len(topics.EXPERIMENT_TOPICS)} topics to {self.bag.bag_dir}")
-
-    def _report_matched(self) -> None:
-        """Publish the publishers the subscriptions are matched with, when they changed."""
-        for topic, (subscription, qos) in self._recorded.items():
-            self._matched[topic] = matched_publishers(self, topic, qos,
-                                                      subscription.get_publisher_count(),
-                                                      self._matched[topic])
-        report = report_text((topic, endpoint) for topic, endpoints in self._matched.items()
-                             for endpoint in endpoints)
-        if report != self._report:
-            self._report = report
-            self._report_pub.publish(String(data=report))
 
     def _callback_for(self, topic: str):
         def record(data: bytes) -> None:

@@ -41,14 +41,14 @@ from rclpy.parameter import Parameter
 from rclpy.qos import LivelinessPolicy, QoSProfile
 from scara_task import JOINT_NAMES
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray
 
 from aimole_ros import topics
 from aimole_ros.conversions import (MessageError, effort_command_msg, input_trajectory_from_msg,
                                     joint_state_sample, trial_result_to_msg)
 from aimole_ros.node_main import run_node
 from aimole_ros.parameters import Param, declare_parameters
-from aimole_ros.matched_publishers import matched_publishers, report_text
+from aimole_ros.matched_publishers import MatchedReport
 from aimole_ros.watchdog import TrialInProgress
 
 NODE_NAME = "watchdog"
@@ -98,14 +98,13 @@ class WatchdogNode(Node):
                                                   topics.COMMAND_QOS)
         self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT,
                                                  topics.RESULT_QOS)
-        self._watching_pub = self.create_publisher(String, topics.WATCHDOG_WATCHING,
-                                                   topics.LATCHED_QOS)
-        self._watching: str | None = None  # the last report published
-        self._watch_qos = watch_qos(float(values["liveliness_lease"]))
-        self._watch_sub = self.create_subscription(
-            Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command, self._watch_qos,
+        qos = watch_qos(float(values["liveliness_lease"]))
+        watch = self.create_subscription(
+            Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command, qos,
             event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_liveliness,
                                                        matched=self._on_matched))
+        self._watching = MatchedReport(self, topics.WATCHDOG_WATCHING,
+                                       {topics.EFFORT_COMMANDS: (watch, qos)})
         self.create_subscription(JointState, topics.JOINT_STATES, self._on_state, topics.STREAM_QOS)
         self.create_subscription(InputTrajectory, topics.INPUT_TRAJECTORY, self._on_input,
                                  topics.LATCHED_READER_QOS)
@@ -119,14 +118,8 @@ class WatchdogNode(Node):
     def _report_watched(self) -> None:
         """Publish the command publishers the watch is matched with, when they changed
         (:func:`aimole_ros.matched_publishers.matched_publishers`)."""
-        previous = [line.split(" ", 1)[1] for line in (self._watching or "").splitlines()]
-        matched = matched_publishers(self, topics.EFFORT_COMMANDS, self._watch_qos,
-                                     self._watch_sub.get_publisher_count(), previous)
-        report = report_text((topics.EFFORT_COMMANDS, endpoint) for endpoint in matched)
-        if report != self._watching:
-            self._watching = report
-            self._watching_pub.publish(String(data=report))
-            count = len(matched)
+        if self._watching.update():
+            count = len(self._watching.matched[topics.EFFORT_COMMANDS])
             self.get_logger().info(f"matched with {count} command publisher{'s' * (count != 1)}")
 
     def _on_command(self, msg: Float64MultiArray) -> None:
