@@ -11,9 +11,7 @@ Run: ``PYTHONPATH=aimole_core .venv/bin/python benchmarks/mode_comparison.py``
 
 from __future__ import annotations
 
-import os
-
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import one_blas_thread  # noqa: F401  (before numpy: one BLAS thread)
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
