@@ -31,9 +31,7 @@ from __future__ import annotations
 
 import os
 
-# one BLAS thread, set before numpy loads: on a loaded 2-core machine threads only contend
-os.environ["OPENBLAS_NUM_THREADS"] = "1"
-os.environ["OMP_NUM_THREADS"] = "1"
+import one_blas_thread  # noqa: F401  (first, before numpy: one BLAS thread)
 
 import argparse  # noqa: E402
 import json  # noqa: E402
@@ -222,7 +220,7 @@ def print_table(rows: list, warm: int) -> None:
     from aimole_core.lifted_operator import DENSE_MAX_SAMPLES
 
     print(f"AI-MOLE learner update on the simulated SCARA at 1 kHz ({MOTION}, torque limits, default mode), "
-          f"one BLAS thread (OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}); "
+          f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']} (the targets are for one); "
           f"{MAX_HYPER_POINTS} hyperparameter points, {MAX_CENTRES} DTC centres, dense P up to N={DENSE_MAX_SAMPLES}")
     header = (f"{'N':>5} {'trial s':>7} | {'first s':>7} {'cpu s':>6} {'x trial':>7} | {'warm s':>6} {'max s':>6}"
               f" {'cpu s':>6} {'x trial':>7}"

@@ -494,7 +494,8 @@ def test_trial_manager_killed_between_trials_leaves_zero_torque_and_every_trial(
         nodes.start_node("watchdog", "aimole_ros.watchdog_node")
         manager = nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
                                    references=["workspace_sweep"], trials_per_reference=3,
-                                   duration=0.5, recorder_node="recorder", watchdog_node="watchdog")
+                                   duration=0.5, recorder_node="recorder", watchdog_node="watchdog",
+                                   learner_node="fake_learner")
         assert learner.spin_until(lambda: references, 60.0), nodes.log("trial_manager")
         # the probe hears the trial manager's and the watchdog's commands from the first
         assert probe.spin_until(lambda: commands.subscription.get_publisher_count() >= 2, 30.0)

@@ -369,6 +369,20 @@ def test_a_matched_publishers_report_lists_each_publisher_of_each_topic_once():
     assert not lists(report, "/a", "") and report_text([]) == "" and not lists("", "/a", first)
 
 
+def test_a_publisher_the_graph_does_not_show_yet_is_not_taken_as_listed():
+    """The trial manager's graph may not show the learner's input publisher although DDS has
+    matched it (graph and matching are discovered apart): a required topic without a publisher
+    on the graph must not pass as "every publisher listed", or the recorder could miss inputs."""
+    from aimole_ros.matched_publishers import endpoint_id, lists_every, report_text
+
+    mine, learner = endpoint_id([1, 2]), endpoint_id([3, 4])
+    report = report_text([("/commands", mine), ("/inputs", learner)])
+    assert lists_every(report, {"/commands": [mine], "/inputs": [learner]})
+    assert not lists_every(report, {"/commands": [mine], "/inputs": []})  # not on the graph yet
+    assert not lists_every(report, {"/commands": [mine, endpoint_id([5, 6])]})  # one not listed
+    assert not lists_every("", {"/commands": [mine]}) and lists_every("", {})
+
+
 def test_the_graph_guard_names_intruders_forgers_and_a_second_experiment():
     from aimole_ros.guard import foreign_nodes, input_refusal, intruder_reason, other_experiment
 

@@ -75,6 +75,27 @@ def lists(report: str, topic: str, endpoint: str) -> bool:
     return bool(endpoint) and f"{topic} {endpoint}" in report.splitlines()
 
 
+def lists_every(report: str, publishers: Mapping[str, Sequence[str]]) -> bool:
+    """True if a report lists every publisher given, and each topic given has one at least.
+
+    A topic whose publishers the asking node's graph does not show yet counts as not listed:
+    the graph is discovered apart from the matching, so an empty list says nothing.
+
+    Parameters
+    ----------
+    report : str
+        A :func:`report_text`.
+    publishers : mapping of str to sequence of str
+        Per topic, the :func:`endpoint_id` of each publisher that must be listed.
+
+    Returns
+    -------
+    bool
+    """
+    return all(endpoints and all(lists(report, topic, endpoint) for endpoint in endpoints)
+               for topic, endpoints in publishers.items())
+
+
 def node_publishers(node: Node, topic: str, name: str, namespace: str = "/") -> list[str]:
     """Endpoint ids of the publishers of node ``name`` on ``topic``, as ``node``'s graph shows them.
 

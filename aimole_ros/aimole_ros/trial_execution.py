@@ -41,7 +41,7 @@ from aimole_ros.conversions import (InputTrajectoryData, Reference, TrialData, e
 from aimole_ros.feedback_streaming import TrialTorques, feedback_refusal
 from aimole_ros.freshness import newest_fresh, stale_reason
 from aimole_ros.guard import foreign_nodes, intruder_reason
-from aimole_ros.matched_publishers import lists, node_publishers
+from aimole_ros.matched_publishers import lists_every, node_publishers
 from aimole_ros.motion_server import TrialAborted
 from aimole_ros.safety import padded_inputs, padded_states
 
@@ -92,7 +92,8 @@ class TrialExecution:
     def _recorder_subscribed(self) -> bool:
         """True once the recorder node is alive, subscribes to every topic of the experiment
         and reports its subscriptions matched with every publisher of this node and of the
-        learner node on them (:data:`aimole_ros.topics.RECORDER_MATCHED`)."""
+        learner node on them (:data:`aimole_ros.topics.RECORDER_MATCHED`), among them at least
+        this node's reference, command and result publishers and the learner's input one."""
         if self._recorder_alive == 0:
             return False
         recorder = self._recorder_node.lstrip("/")
@@ -103,13 +104,18 @@ class TrialExecution:
         if recorder not in {info.node_name for info in
                             self.get_publishers_info_by_topic(topics.RECORDER_MATCHED)}:
             return False
-        for topic in topics.EXPERIMENT_TOPICS:
-            for name, namespace in ((self.get_name(), self.get_namespace()),
-                                    (self._learner_node, self.get_namespace())):
-                if not all(lists(self._reports[topics.RECORDER_MATCHED], topic, endpoint)
-                           for endpoint in node_publishers(self, topic, name, namespace)):
-                    return False
-        return True
+        namespace = self.get_namespace()
+        # What a trial cannot be replayed without must be listed even before this node's graph
+        # shows it (an empty list proves nothing): its own publishers and the learner's inputs.
+        required = {topic: node_publishers(self, topic, self.get_name(), namespace)
+                    for topic in (topics.REFERENCE, topics.EFFORT_COMMANDS, topics.TRIAL_RESULT)}
+        required[topics.INPUT_TRAJECTORY] = node_publishers(self, topics.INPUT_TRAJECTORY,
+                                                            self._learner_node, namespace)
+        shown = {topic: node_publishers(self, topic, self._learner_node, namespace)
+                 for topic in (topics.PROGRESS, topics.LEARNER_CONFIG)}
+        report = self._reports[topics.RECORDER_MATCHED]
+        return lists_every(report, required) and lists_every(
+            report, {topic: endpoints for topic, endpoints in shown.items() if endpoints})
 
     def _watchdog_watching(self) -> bool:
         """True while the watchdog node publishes a report that lists this node's command
@@ -119,8 +125,7 @@ class TrialExecution:
                         self.get_publishers_info_by_topic(topics.WATCHDOG_WATCHING)}:
             return False
         mine = node_publishers(self, topics.EFFORT_COMMANDS, self.get_name(), self.get_namespace())
-        report = self._reports[topics.WATCHDOG_WATCHING]
-        return bool(mine) and all(lists(report, topics.EFFORT_COMMANDS, endpoint) for endpoint in mine)
+        return lists_every(self._reports[topics.WATCHDOG_WATCHING], {topics.EFFORT_COMMANDS: mine})
 
     def missing_peer(self) -> str | None:
         """What of arm, learner, recorder and watchdog is not matched now, or None."""
