@@ -383,6 +383,17 @@ def test_a_trial_manager_streams_nothing_before_the_recorder_is_matched_with_its
     assert "no recorder node 'recorder' after 5.0 s: not starting" in log
 
 
+def test_a_trial_manager_with_a_recorder_refuses_a_learner_name_it_cannot_find(tmp_path):
+    """With ``recorder_node`` set the recorder must be matched with the learner's inputs, and the
+    learner is found by ``learner_node``: a wrong name is refused, naming the parameter, rather
+    than a bag recorded without the learner's inputs."""
+    with NodeProcesses(tmp_path) as nodes, Probe() as probe:
+        nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(tmp_path / "bag"))
+        log = _refused_start(nodes, probe, recorder_node="recorder", learner_node="other_learner")
+    assert (f"no learner node 'other_learner' publishing {topics.INPUT_TRAJECTORY} (parameter "
+            "learner_node) after 5.0 s: not starting") in log
+
+
 def test_the_recorder_reports_the_publishers_its_subscriptions_are_matched_with(tmp_path):
     """Its report lists, per topic, the publishers of other nodes it is matched with."""
     with NodeProcesses(tmp_path) as nodes, Probe("publisher") as probe:

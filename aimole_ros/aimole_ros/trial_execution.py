@@ -140,6 +140,10 @@ class TrialExecution:
             "learner (input trajectory publisher)": lambda: self._input_sub.get_publisher_count() > 0,
         }
         if self._recorder_node:
+            # the recorder must be matched with the learner's inputs, found by the learner's name
+            checks[f"learner node {self._learner_node!r} publishing {topics.INPUT_TRAJECTORY} "
+                   "(parameter learner_node)"] = lambda: bool(node_publishers(
+                       self, topics.INPUT_TRAJECTORY, self._learner_node, self.get_namespace()))
             checks[f"recorder node {self._recorder_node!r}"] = self._recorder_subscribed
         if self._watchdog_node:
             checks[f"watchdog node {self._watchdog_node!r} watching the command publisher"] = \

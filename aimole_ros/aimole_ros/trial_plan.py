@@ -57,7 +57,8 @@ PARAMETERS = (
           "wait)"),
     Param("experiment_id", "", "id the learner's inputs must carry (its experiment_id); empty: "
           "not checked"),
-    Param("learner_node", "learner", "name of the learner node of this experiment"),
+    Param("learner_node", "learner", "name of the learner node of this experiment (with "
+          "recorder_node: the recorder must be matched with its input publisher)"),
     Param("command_peers", ["watchdog"], "nodes besides the trial manager that may publish on "
           "the command topic", kind=_STRINGS),
 )
