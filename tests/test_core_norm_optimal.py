@@ -91,6 +91,28 @@ def test_several_dampings_at_once_equal_separate_solves(problem):
         np.testing.assert_allclose(delta, single, rtol=1e-7, atol=1e-10)
 
 
+def test_the_golub_kahan_solver_equals_the_closed_form_over_many_iterations():
+    """The bidiagonalisation keeps its bases in buffers that grow past their first size
+    (32 rows): a problem needing well over 32 iterations must still give the closed form."""
+    from aimole_core.norm_optimal import damped_least_squares
+
+    rng = np.random.default_rng(5)
+    a = rng.standard_normal((200, 150)) * np.logspace(0, -4, 150)  # ill-conditioned columns
+    b = rng.standard_normal(200)
+    iterations = []
+
+    def matvec(z):
+        iterations.append(1)
+        return a @ z
+
+    dampings = [1e-6, 1e-2]
+    got = damped_least_squares(matvec, lambda w: a.T @ w, b, 150, dampings)
+    assert len(iterations) > 64
+    for solution, lam in zip(got, dampings):
+        expected = np.linalg.solve(a.T @ a + lam * np.eye(150), a.T @ b)
+        np.testing.assert_allclose(solution, expected, rtol=1e-6, atol=1e-8 * np.abs(expected).max())
+
+
 def test_paper_step_on_the_true_plant_reduces_the_error(problem):
     plant, g, reference, u, error = problem
     w_bar, s_bar = autonomous_weights(g, 2, 2)

@@ -193,19 +193,19 @@ def damped_least_squares(
     failed = np.full((dampings.size, size), np.nan)
     if not np.isfinite(beta):
         return failed
-    u_basis = [b / beta]
-    v = rmatvec(u_basis[0])
+    u_basis = _Rows(b / beta)
+    v = rmatvec(u_basis.last)
     alpha = np.linalg.norm(v)
     if not np.isfinite(alpha):
         return failed
     if alpha == 0.0:
         return solutions
-    v_basis = [v / alpha]
+    v_basis = _Rows(v / alpha)
     alphas, betas = [alpha], [beta]
     reference = alpha * beta  # ||A^T b||
     for _ in range(min(size, b.size)):
-        w = matvec(v_basis[-1]) - alphas[-1] * u_basis[-1]
-        basis = np.array(u_basis)
+        w = matvec(v_basis.last) - alphas[-1] * u_basis.last
+        basis = u_basis.rows
         for _ in range(2):  # twice is enough (Kahan-Parlett)
             w -= basis.T @ (basis @ w)
         beta_next = np.linalg.norm(w)
@@ -213,8 +213,8 @@ def damped_least_squares(
             return failed
         if beta_next > 0.0:
             u_basis.append(w / beta_next)
-            z = rmatvec(u_basis[-1]) - beta_next * v_basis[-1]
-            basis = np.array(v_basis)
+            z = rmatvec(u_basis.last) - beta_next * v_basis.last
+            basis = v_basis.rows
             for _ in range(2):
                 z -= basis.T @ (basis @ z)
             alpha_next = np.linalg.norm(z)
@@ -226,11 +226,39 @@ def damped_least_squares(
         coeffs = _projected_solutions(np.array(alphas), np.array(betas[1:]), reference, dampings)
         residual = alpha_next * beta_next * np.abs(coeffs[:, -1])
         if np.all(residual <= tol * reference) or alpha_next <= 1e-14 * alphas[0]:
-            return coeffs @ np.array(v_basis)
+            return coeffs @ v_basis.rows
         v_basis.append(z / alpha_next)
         alphas.append(alpha_next)
     coeffs = _projected_solutions(np.array(alphas), np.array(betas[1:len(alphas) + 1]), reference, dampings)
-    return coeffs @ np.array(v_basis)
+    return coeffs @ v_basis.rows
+
+
+class _Rows:
+    """A basis of row vectors that grows by appending, kept in one C-ordered array (the
+    reorthogonalisation's products read it every iteration: rebuilding it from a list each
+    time cost O(k^2 N) copies per solve)."""
+
+    def __init__(self, first: np.ndarray, capacity: int = 32) -> None:
+        self._data = np.empty((capacity, first.size))
+        self._data[0] = first
+        self._count = 1
+
+    def append(self, row: np.ndarray) -> None:
+        if self._count == self._data.shape[0]:
+            grown = np.empty((2 * self._data.shape[0], self._data.shape[1]))
+            grown[: self._count] = self._data
+            self._data = grown
+        self._data[self._count] = row
+        self._count += 1
+
+    @property
+    def rows(self) -> np.ndarray:
+        """The rows so far, shape (k, size) (a view)."""
+        return self._data[: self._count]
+
+    @property
+    def last(self) -> np.ndarray:
+        return self._data[self._count - 1]
 
 
 def _projected_solutions(
