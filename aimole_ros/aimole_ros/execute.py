@@ -82,7 +82,9 @@ def execution_settings(run_dir: Path, motion: str, repeat: int, parameter_file: 
     lengths = motion_files.node_parameters(parameter_file, "learner").get("link_lengths")
     if lengths:
         parameters["link_lengths"] = "[" + ",".join(repr(float(v)) for v in lengths) + "]"
-    settings.extra_parameters = {"learned_input": parameters}
+    # the trial manager finds the node answering its trials by name (its recorder check too)
+    settings.extra_parameters = {"learned_input": parameters,
+                                 "trial_manager": {"learner_node": LEARNED_INPUT_NODE[0]}}
     return settings
 
 
