@@ -9,7 +9,7 @@ from scipy.linalg import solve_discrete_are
 from aimole_core import AIMOLE, FeedbackLaw, LearningProblem, closed_loop_report, design_feedback, learn, riccati_gains
 from aimole_core.correction_bound import (best_trial_bound, correction_bound, demanded_correction,
                                           measured_bound)
-from aimole_core.feedback import windowed_weights
+from aimole_core.feedback import stationary_cost, windowed_weights
 from core_plants import (FeedbackLinearPlant, LinearModel, LinearPlant, LoopedPlant,  # noqa: F401
                          NonlinearPlant3, one_blas_thread)
 from test_core_learning import smooth_reference
@@ -37,6 +37,50 @@ def test_riccati_recursion_converges_to_the_dare_solution_over_a_long_horizon():
     np.testing.assert_allclose(gains[0], k, rtol=1e-8)
     # the last gain sees only one step to go: the one-step optimum with terminal weight 0 is 0
     np.testing.assert_allclose(gains[-1], 0.0, atol=1e-12)
+
+
+def unstable_double_integrators(ts: float = 0.01):
+    """:func:`double_integrators` with a destabilising stiffness (a toppling load): open loop
+    spectral radius 1.02."""
+    a, b = double_integrators(ts)
+    a[2, 0] = a[3, 1] = 4.0 * ts
+    return a, b
+
+
+def test_a_stationary_terminal_weight_makes_every_gain_the_infinite_horizon_gain():
+    a, b = unstable_double_integrators()
+    c = np.hstack([np.eye(2), np.zeros((2, 2))])
+    q, r = c.T @ c, np.diag([1e-2, 1e-2])  # position-only Q, as the autonomous design has
+    horizon = 200
+    a_n, b_n = np.repeat(a[None], horizon, 0), np.repeat(b[None], horizon, 0)
+    x = solve_discrete_are(a, b, q, r)
+    np.testing.assert_allclose(stationary_cost(a, b, q, r), x, rtol=1e-10)
+    k = np.linalg.solve(r + b.T @ x @ b, b.T @ x @ a)
+    gains, _ = riccati_gains(a_n, b_n, q, r, terminal=stationary_cost(a, b, q, r))
+    np.testing.assert_allclose(gains, np.broadcast_to(k, gains.shape), rtol=1e-8, atol=1e-10)
+    radii = np.max(np.abs(np.linalg.eigvals(a_n - b_n @ gains)), axis=1)
+    assert np.all(radii < 0.96)
+    # ending with the stage weight Q instead leaves the last samples unstable on this plant
+    ends_at_q, _ = riccati_gains(a_n, b_n, q, r, terminal=q)
+    assert np.max(np.abs(np.linalg.eigvals(a[None] - b[None] @ ends_at_q[-3:]))) > 1.0
+
+
+def test_a_plant_no_input_can_stabilise_keeps_the_stage_weight_as_terminal():
+    a, _ = unstable_double_integrators()
+    q = np.eye(4)
+    np.testing.assert_array_equal(stationary_cost(a, np.zeros((4, 2)), q, np.eye(2)), q)
+
+
+def test_the_designed_law_is_stable_to_the_last_sample_on_an_unstable_plant():
+    a, b = unstable_double_integrators()
+    c = np.hstack([np.eye(2), np.zeros((2, 2))])
+    num_samples = 150
+    u_ff = np.zeros((num_samples, 2))
+    states = np.zeros((num_samples + 1, 4))  # at rest at the unstable equilibrium
+    for horizon in (1, 4, 16, None):
+        law = design_feedback(LinearModel(a, b), states, u_ff, c, horizon=horizon)
+        radii = np.max(np.abs(np.linalg.eigvals(a - b @ law.gains)), axis=1)
+        assert law.spectral_radius < 1.0 and radii[-1] < 1.0, (horizon, radii[-5:])
 
 
 def test_riccati_recursion_is_the_exact_minimiser_on_a_short_time_varying_problem():

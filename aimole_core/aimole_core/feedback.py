@@ -48,6 +48,16 @@ radius of ``A_n - B_n K_n`` over the trial and the largest gain of the closed-lo
 transition ``Phi(n, k) = (A_{n-1} - B_{n-1} K_{n-1}) .. (A_k - B_k K_k)`` (how much a deviation at
 ``k`` can grow by ``n``); :meth:`FeedbackLaw.check` refuses non-finite or implausibly large gains
 before a trial.
+
+Terminal weight. The trial ends, the arm does not: it is held at the reference's end point,
+still under the law's last gain. The cost therefore ends with the infinite-horizon cost-to-go
+of the last sample's linearisation (:func:`stationary_cost`, the stabilising solution of the
+discrete algebraic Riccati equation), not with the stage weight ``Q``. A position-only ``Q`` as
+terminal leaves the velocities free at the last samples, and their gains lose what the earlier
+ones have: on held-out family member 1004 (docs/BENCHMARKS.md) that design has
+``rho(A_n - B_n K_n)`` 1.021 at the last two of 131 samples and at most 0.95 before, so it is
+refused and the trial runs without feedback. With the stationary terminal a time-invariant
+model's gains are the infinite-horizon LQR's at every sample.
 """
 
 from __future__ import annotations
@@ -56,6 +66,7 @@ from dataclasses import dataclass, field
 from typing import Optional, Tuple
 
 import numpy as np
+from scipy.linalg import solve_discrete_are
 
 from .norm_optimal import autonomous_weights_or_ones
 from .rollout import SteppableModel, lifted_jacobian
@@ -281,6 +292,43 @@ class FeedbackLaw:
                 f"{100 * float(np.max(worst)):.0f} % of the input range)")
 
 
+def stationary_cost(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Cost-to-go of the infinite-horizon LQR of ``(A, B, Q, R)``: the terminal weight of a
+    finite horizon that goes on as the last sample does (module notes).
+
+    Parameters
+    ----------
+    a : ndarray, shape (M, M)
+    b : ndarray, shape (M, R)
+    q : ndarray, shape (M, M)
+        Symmetric positive semi-definite.
+    r : ndarray, shape (R, R)
+        Symmetric positive definite.
+
+    Returns
+    -------
+    ndarray, shape (M, M)
+        The stabilising solution of the discrete algebraic Riccati equation
+        (``scipy.linalg.solve_discrete_are``), symmetrised; ``q`` itself where there is none
+        (``(A, B)`` not stabilisable, or the solver fails).
+    """
+    q = np.asarray(q, dtype=float)
+    try:
+        with np.errstate(all="ignore"):
+            p = solve_discrete_are(a, b, q, r)
+            p = 0.5 * (p + p.T)
+            gain = np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
+            closed = np.max(np.abs(np.linalg.eigvals(a - b @ gain)))
+    except (ValueError, np.linalg.LinAlgError):
+        return q
+    # the solver can return a non-stabilising "solution" without raising (seen with B = 0)
+    if not (np.all(np.isfinite(p)) and closed < 1.0):
+        return q
+    if np.min(np.linalg.eigvalsh(p)) < -1e-9 * max(1.0, float(np.max(np.abs(p)))):
+        return q
+    return p
+
+
 def windowed_weights(a: np.ndarray, b: np.ndarray, output_matrix: np.ndarray,
                      horizon: int) -> Tuple[np.ndarray, np.ndarray]:
     """Autonomous weights of the lifted maps over consecutive windows of ``horizon`` samples.
@@ -380,8 +428,9 @@ def design_feedback(model: SteppableModel, states: np.ndarray, feedforward: np.n
     for h in candidates:
         w_bar, s_bar = windowed_weights(a, b, output_matrix, h)
         q = weight_ratio * output_matrix.T @ np.diag(w_bar) @ output_matrix
-        gains, cost = riccati_gains(a, b, q, np.diag(s_bar), terminal=q)
-        margin = margin_ratio(b, cost, np.diag(s_bar))
+        r = np.diag(s_bar)
+        gains, cost = riccati_gains(a, b, q, r, terminal=stationary_cost(a[-1], b[-1], q, r))
+        margin = margin_ratio(b, cost, r)
         if margin <= 1.0:
             break
     radius, transient = closed_loop_report(a, b, gains)
