@@ -65,6 +65,7 @@ from plant_family import (REFERENCE_NAME, family_group, held_out_members,  # noq
                           tuning_members)
 from targets import group_runs, targets_table, verdict_table  # noqa: E402
 from trial_records import trial_records  # noqa: E402
+from pinned_kernels import kernels  # noqa: E402
 
 SAMPLE_TIME = 0.01
 TRIALS = 15
@@ -591,8 +592,8 @@ def main(argv=None) -> int:
                       if variant == "default" for v in chosen})
     merged, merged_tuned = load_results(args.merge)
     fingerprint = CORE_AT_IMPORT
-    print(f"aimole_core sources {fingerprint}; {args.workers} workers; seeds {list(seeds)}",
-          flush=True)
+    print(f"aimole_core sources {fingerprint}; {kernels()}; {args.workers} workers; "
+          f"seeds {list(seeds)}", flush=True)
     start = time.perf_counter()
     if args.family:
         for member in chosen:
