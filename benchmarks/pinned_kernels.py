@@ -6,9 +6,9 @@ round differently where the libraries pick kernels by CPU: OpenBLAS (a DYNAMIC_A
 numpy's and scipy's wheels) takes the widest kernels the CPU has, and numpy dispatches its loops
 (exp, sums, products) to the widest SIMD target. The same code then gives other tables on
 another machine, member by member: with feedback, family member 1000 ends at 0.156 mm and 1009
-at 0.419 mm in the docs' table of core ``fa1668f9403d`` (its machine section names an Intel
-Xeon), and at 0.104 and 12.7 mm on an AMD EPYC with AVX2 and no AVX-512 (which library made the
-difference there was not measured). Pinned here: OpenBLAS's ``Haswell`` kernels (AVX2 and FMA)
+at 0.419 mm in the docs' table of core ``fa1668f9403d`` (measured on another machine), and at
+0.104 and 12.7 mm on an AMD EPYC with AVX2 and no AVX-512 (which library made the difference
+there was not measured). Pinned here: OpenBLAS's ``Haswell`` kernels (AVX2 and FMA)
 and numpy without its AVX-512 targets, the widest kernels every machine with AVX2 runs. A value
 the caller set is kept; on a CPU without AVX2 and FMA, or one that is not x86-64, nothing is
 pinned.
