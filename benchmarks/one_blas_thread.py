@@ -8,7 +8,9 @@ caller set in the environment is kept. It also pins the CPU kernels of OpenBLAS 
 
 import os
 
-import pinned_kernels  # noqa: F401  (sets its variables on import, before numpy loads)
+import pinned_kernels
+
+pinned_kernels.pin()  # before numpy loads
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")

@@ -1,5 +1,5 @@
-"""Imported before numpy by the benchmarks (through :mod:`one_blas_thread`): the same
-floating-point kernels on every x86-64 machine that has AVX2.
+"""Pinned by the benchmarks before numpy loads (:func:`pin`, called by :mod:`one_blas_thread`): the
+same floating-point kernels on every x86-64 machine that has AVX2.
 
 Learning runs are chaotic in small numerical differences (docs/BENCHMARKS.md), and machines
 round differently where the libraries pick kernels by CPU: OpenBLAS (a DYNAMIC_ARCH build in
@@ -89,5 +89,3 @@ def kernels() -> str:
     used = [t for t in __cpu_dispatch__ if __cpu_features__.get(t) and t not in disabled]
     return f"OpenBLAS {'/'.join(cores) or 'none'}, numpy SIMD {used[-1] if used else 'baseline'}"
 
-
-pin()
