@@ -101,6 +101,76 @@ def test_linear_only_model_predicts_with_the_linear_map_alone():
         GPDynamicsModel(6, 3, seed=0).fit(trials).linear_only()
 
 
+def closed_loop_trials(plant, gain, feedforward, count, noise, seed):
+    """Trials under ``u = u_ff - K x_measured`` with measurement noise: torques nearly a
+    function of the measured states, as on learning trials with a feedback law."""
+    rng = np.random.default_rng(seed)
+    trials = []
+    for _ in range(count):
+        x = plant.x0.copy()
+        measured, inputs = [x + noise * rng.standard_normal(4)], []
+        for u_ff in feedforward:
+            u = u_ff - gain @ measured[-1]
+            x = plant.a @ x + plant.b @ u
+            inputs.append(u)
+            measured.append(x + noise * rng.standard_normal(4))
+        trials.append((np.array(inputs), np.array(measured)))
+    return trials
+
+
+def test_probes_identify_the_input_gain_that_closed_loop_trials_alone_get_wrong():
+    from scipy.linalg import solve_discrete_are
+
+    plant = LinearPlant()
+    weight, effort = np.diag([100.0, 100.0, 1.0, 1.0]), 0.01 * np.eye(2)
+    riccati = solve_discrete_are(plant.a, plant.b, weight, effort)
+    gain = np.linalg.solve(effort + plant.b.T @ riccati @ plant.b, plant.b.T @ riccati @ plant.a)
+    times = 0.05 * np.arange(80)
+    feedforward = np.stack([np.sin(times), np.cos(0.7 * times)], axis=1)
+    trials = closed_loop_trials(plant, gain, feedforward, 3, 1e-3, 0)
+    rng = np.random.default_rng(10)
+    probes = []
+    for u in rng.standard_normal((3, 80, 2)):
+        x = plant.run_trial(u)
+        probes.append((u, x + 1e-3 * rng.standard_normal(x.shape)))
+
+    def input_gain_error(model):
+        return np.linalg.norm(model.linear_gain[4:].T - plant.b) / np.linalg.norm(plant.b)
+
+    alone = GPDynamicsModel(4, 2, seed=0, linear_mean=True).fit(trials)
+    with_probes = GPDynamicsModel(4, 2, seed=0, linear_mean=True).fit(trials, linear_trials=probes)
+    assert input_gain_error(alone) > 0.1, input_gain_error(alone)  # the closed-loop bias
+    assert input_gain_error(with_probes) < 0.02, input_gain_error(with_probes)
+    # the residual GPs still learn from the trials alone
+    regressors, _ = GPDynamicsModel.training_data(trials, True)
+    for gp in with_probes.gps:
+        np.testing.assert_allclose(gp.x_mean, regressors.mean(axis=0))
+
+
+def test_learner_fits_the_linear_part_on_its_probes_and_training_trials():
+    plant = NonlinearPlant3()
+    reference = smooth_reference(30, [0.4, -0.3, 0.2], plant.c @ plant.x0)
+    learner = AIMOLE(reference, plant.c, 0.05, seed=3, num_inputs=3, mode="predictive")
+    trials = []
+    while learner.num_trials < 6:
+        u = learner.next_input()
+        x = plant.run_trial(u)
+        trials.append(Trial(len(trials), u, x))
+        if learner.phase == "probing":
+            num_probes = len(trials)
+        learner.observe(u, x)
+    training = learner.rule.training_trials(None, trials)
+    assert max(t.index for t in training) >= num_probes  # learning trials are in it
+    chosen = {t.index for t in training}
+    probes = [(t.u, t.x) for t in trials[:num_probes] if t.index not in chosen]
+    assert probes  # some probes left the GPs' data
+    expected = GPDynamicsModel(6, 3, seed=0, linear_mean=True).fit(
+        [(t.u, t.x) for t in training], linear_trials=probes)
+    without = GPDynamicsModel(6, 3, seed=0, linear_mean=True).fit([(t.u, t.x) for t in training])
+    np.testing.assert_allclose(learner.model.linear_gain, expected.linear_gain, rtol=1e-10, atol=1e-14)
+    assert np.abs(without.linear_gain - expected.linear_gain).max() > 1e-6
+
+
 @pytest.mark.parametrize("shrink", [0.0, 1e-9])
 def test_predictive_rule_falls_back_to_the_linear_part_when_the_gp_step_is_unmeasurable(
         monkeypatch, shrink):

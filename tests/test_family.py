@@ -21,6 +21,7 @@ import plant_family as family  # noqa: E402
 import yaml  # noqa: E402
 from trial_records import RIG_PARAMETERS, rig_joint_range, trial_records  # noqa: E402
 from sim_scara import HOME_POSE, ScaraParams, reference_torques  # noqa: E402
+from paired_runs import paired_ratios, report, runs_of, summary  # noqa: E402
 from targets import (first_trial, group_runs, median_worst, noise_floor, run_figures,  # noqa: E402
                      stall_windows, targets_table, value_at, verdict_table, verdicts,
                      wild_trials)
@@ -154,6 +155,41 @@ def test_first_trial_and_value_at():
 
 def test_wild_trials():
     assert wild_trials([1.0, 1.5, 1.51, 5.2, 0.1]) == 2
+
+
+def run_record(eps15, tip, eps=(1.0, 0.5)):
+    return {"eps15": eps15, "tip_rms_mm": tip, "eps": list(eps)}
+
+
+def test_paired_runs_ratios_known_answers():
+    base = {"_run": {"wall_s": 3.0},
+            "aimole | held-out 1000 | random motion | 1000": run_record(0.01, 1.0, (1.0, 2.0)),
+            "aimole | held-out 1001 | random motion | 1001": run_record(0.04, 2.0),
+            "aimole | held-out 1002 | random motion | 1002": run_record(0.02, 0.5)}
+    new = {"aimole | held-out 1000 | random motion | 1000": run_record(0.04, 0.5),
+           "aimole | held-out 1001 | random motion | 1001": run_record(0.01, 1.0),
+           "aimole | held-out 1003 | random motion | 1003": run_record(0.5, 9.0)}
+    base_runs, new_runs = runs_of(base), runs_of(new)
+    ratios = paired_ratios(base_runs, new_runs, "eps15")
+    assert ratios == {"held-out 1000 | random motion | 1000": 4.0,
+                      "held-out 1001 | random motion | 1001": 0.25}  # only the shared runs
+    s = summary(ratios)
+    assert s["runs"] == 2 and s["better"] == 1 and s["worse"] == 1
+    assert s["geometric_mean"] == pytest.approx(1.0) and s["median"] == pytest.approx(2.125)
+    assert summary(paired_ratios(base_runs, new_runs, "tip_rms_mm"))["geometric_mean"] == pytest.approx(0.5)
+    lines = report(base_runs, new_runs)
+    assert lines[-2].endswith("wild trials 1") and lines[-1].endswith("wild trials 0")
+
+
+def test_paired_runs_refuse_what_cannot_be_paired():
+    two_methods = {"aimole | v | r | 0": run_record(0.1, 1.0), "pd_ilc | v | r | 0": run_record(0.2, 2.0)}
+    with pytest.raises(ValueError, match="several methods"):
+        runs_of(two_methods)
+    assert list(runs_of(two_methods, "pd_ilc")) == ["v | r | 0"]
+    with pytest.raises(ValueError, match="share no run"):
+        paired_ratios({"a | r | 0": run_record(0.1, 1.0)}, {"b | r | 0": run_record(0.1, 1.0)}, "eps15")
+    with pytest.raises(ValueError, match="not a positive number"):
+        paired_ratios({"a | r | 0": run_record(0.0, 1.0)}, {"a | r | 0": run_record(0.1, 1.0)}, "eps15")
 
 
 def test_stall_windows_known_answers():

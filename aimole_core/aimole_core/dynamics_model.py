@@ -26,6 +26,19 @@ Jacobians noise-fitted (on the simulated SCARA one-step state Jacobians of modul
 where the plant's stay near 1, and a lifted ``P`` 100 times too large), which is what the
 predictive step relies on. The mean then misses that structure; the measured error of the next
 trial corrects for it, as in any ILC.
+
+Identification data
+-------------------
+The linear part can be fitted on more trials than the GPs (``fit(..., linear_trials=...)``),
+and the learner passes the probes. Learning trials all follow nearly the same path, their
+torques nearly a function of their states (the learned feedforward along the reference, plus
+the feedback law's ``-K (x - x_pred)`` in the feedback mode), so least squares on them alone
+cannot tell what the torque does from what the state does: the closed-loop identification
+problem, whose least-squares input gain is ill-conditioned and biased by the measurement noise
+the feedback feeds back. The probes' torques are excited independently of the states and keep
+the input direction identified (test: a linear plant under a state feedback, where the input
+gain fitted on its closed-loop trials alone is 17 % off and with three probes 0.5 %).
+The residual GPs stay local to the recent trials, which they must describe.
 """
 
 from __future__ import annotations
@@ -112,6 +125,7 @@ class GPDynamicsModel:
         self,
         trials: Sequence[Tuple[np.ndarray, np.ndarray]],
         warm_starts: Optional[Sequence[np.ndarray]] = None,
+        linear_trials: Sequence[Tuple[np.ndarray, np.ndarray]] = (),
     ) -> "GPDynamicsModel":
         """Train every state GP on the given trials.
 
@@ -121,6 +135,9 @@ class GPDynamicsModel:
             Typically the last ``H = 3`` trials.
         warm_starts : sequence of ndarray, optional
             Per-state log-hyperparameters tried first (the previous fit's optimum).
+        linear_trials : sequence of (u, x), optional
+            With ``linear_mean``: further trials the linear part (not the GPs) is fitted on,
+            typically the probes (module notes "Identification data"). Ignored otherwise.
 
         Returns
         -------
@@ -129,8 +146,10 @@ class GPDynamicsModel:
         """
         regressors, targets = self.training_data(trials, self.increments)
         if self.linear_mean:
+            linear_regressors, linear_targets = self.training_data(
+                [*trials, *linear_trials], self.increments)
             self.linear_gain, self.linear_offset = stable_linear_fit(
-                regressors, targets, self.num_states, self.increments)
+                linear_regressors, linear_targets, self.num_states, self.increments)
             targets = targets - self.linear_part(regressors)
         bounds = None
         if self.linear_mean:

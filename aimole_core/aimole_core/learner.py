@@ -123,7 +123,8 @@ def resolve_rule(mode: Union[None, str, StepRule]) -> StepRule:
 
 
 def fit_model(rule: StepRule, trials: Sequence[Trial], num_states: int, num_inputs: int,
-              seed: int, warm_starts: Optional[List[np.ndarray]] = None) -> GPDynamicsModel:
+              seed: int, warm_starts: Optional[List[np.ndarray]] = None,
+              probes: Sequence[Trial] = ()) -> GPDynamicsModel:
     """The GP dynamics model ``rule`` asks for, fitted on ``trials``.
 
     Parameters
@@ -136,6 +137,9 @@ def fit_model(rule: StepRule, trials: Sequence[Trial], num_states: int, num_inpu
         Seeds the hyperparameter restarts.
     warm_starts : list of ndarray, optional
         Previous GP optimum per state.
+    probes : sequence of Trial, optional
+        The probing trials; those not in ``trials`` also feed the model's linear part
+        (:mod:`.dynamics_model` notes "Identification data").
 
     Returns
     -------
@@ -143,11 +147,13 @@ def fit_model(rule: StepRule, trials: Sequence[Trial], num_states: int, num_inpu
     """
     model = GPDynamicsModel(num_states, num_inputs, max_hyper_points=MAX_HYPER_POINTS,
                             max_centres=MAX_CENTRES, seed=seed, linear_mean=rule.linear_mean)
-    return model.fit([(t.u, t.x) for t in trials], warm_starts)
+    chosen = {t.index for t in trials}
+    extra = [(t.u, t.x) for t in probes if t.index not in chosen]
+    return model.fit([(t.u, t.x) for t in trials], warm_starts, linear_trials=extra)
 
 
 def fit_and_propose(rule: StepRule, problem: LearningProblem, trials: Sequence[Trial],
-                    warm_starts: Optional[List[np.ndarray]] = None
+                    warm_starts: Optional[List[np.ndarray]] = None, num_probes: int = 0
                     ) -> Tuple[Proposal, GPDynamicsModel]:
     """Fit the model ``rule`` asks for on the trials it picks, and let it propose.
 
@@ -160,6 +166,8 @@ def fit_and_propose(rule: StepRule, problem: LearningProblem, trials: Sequence[T
         Every observed trial, oldest first.
     warm_starts : list of ndarray, optional
         Previous GP optimum per state.
+    num_probes : int, optional
+        How many of the first ``trials`` were probes (they feed the model's linear part).
 
     Returns
     -------
@@ -170,7 +178,7 @@ def fit_and_propose(rule: StepRule, problem: LearningProblem, trials: Sequence[T
     """
     start = time.perf_counter()
     model = fit_model(rule, rule.training_trials(problem, trials), problem.output_matrix.shape[1],
-                      trials[-1].u.shape[1], problem.seed, warm_starts)
+                      trials[-1].u.shape[1], problem.seed, warm_starts, trials[:num_probes])
     fit_seconds = time.perf_counter() - start
     proposal = rule.propose(problem, model, trials)
     proposal.report.seconds = {"fit": fit_seconds, **proposal.report.seconds}
@@ -218,7 +226,7 @@ def learning_update(
     history = [Trial(k, np.asarray(u, dtype=float), np.asarray(x, dtype=float))
                for k, (u, x) in enumerate(trials)]
     rule.start(problem, history)
-    proposal, model = fit_and_propose(rule, problem, history, warm_starts)
+    proposal, model = fit_and_propose(rule, problem, history, warm_starts, len(history))
     return proposal.input, proposal.model or model, proposal.report
 
 
@@ -306,6 +314,7 @@ class AIMOLE:
         self._excitation = ExcitationSearch(self.reference, self.sample_time, self.num_inputs,
                                             self.input_limits, self.seed)
         self._trials: List[Trial] = []
+        self._num_probes = 0  # known once probing has ended
         self._first_error_norm: Optional[float] = None
         self._warm_starts: Optional[List[np.ndarray]] = None
         self._next_input = self._excitation.next_probe()
@@ -389,6 +398,7 @@ class AIMOLE:
                                   self.noise_std, self.seed)
         report, model, warm, seconds = self.last_report, self.model, self._warm_starts, 0.0
         state_noise, law, refusal = self.state_noise, None, None
+        num_probes = self._num_probes
         measured_bounds = dict(self._measured_bounds)
         if self.feedback_law is not None:
             measured_bounds[trial.index] = measured_bound(demanded_correction(self.feedback_law, x),
@@ -401,12 +411,13 @@ class AIMOLE:
                 next_input = excitation.next_probe()
             else:
                 phase = "learning"
+                num_probes = len(trials)
                 rule.start(problem, trials)
         else:
             rule.judge(problem, trial)
         if phase == "learning":
             start = time.perf_counter()
-            proposal, model = fit_and_propose(rule, problem, trials, warm)
+            proposal, model = fit_and_propose(rule, problem, trials, warm, num_probes)
             next_input, report = proposal.input, proposal.report
             warm = model.log_hyperparameters
             model = proposal.model or model
@@ -423,7 +434,7 @@ class AIMOLE:
         self.state_noise, self.feedback_law, self.feedback_refusal = state_noise, law, refusal
         self._foreign_inputs = foreign
         self._measured_bounds = measured_bounds
-        self._trials = trials
+        self._trials, self._num_probes = trials, num_probes
         self._first_error_norm = first
         self.normalized_errors.append(eps)
         self._next_input = next_input
