@@ -69,7 +69,9 @@ demo: $(STAMP_BUILD)
 	@$(ENV) aimole experiment $(DEMO_ARGS)
 
 bench: $(STAMP_BUILD)
-	@$(ENV) for script in benchmarks/*.py; do echo "== $$script"; python "$$script"; done
+	@# paired_runs.py compares two result files and is not run here
+	@$(ENV) for script in benchmarks/*.py; do case "$$script" in */paired_runs.py) continue;; esac; \
+	  echo "== $$script"; python "$$script"; done
 
 # Re-resolve requirements.in into requirements.lock in a scratch venv.
 lock:

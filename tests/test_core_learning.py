@@ -95,7 +95,7 @@ def test_public_attributes_describe_the_learner():
 
 
 @pytest.mark.parametrize("mode", ["predictive", "trust_region"])
-def test_improved_modes_on_a_stiction_plant_stay_finite_and_improve(mode):
+def test_improved_modes_on_a_stiction_plant_stay_finite_and_off_the_end_stops(mode):
     from core_plants import StictionPlant
 
     plant = StictionPlant()
@@ -104,11 +104,8 @@ def test_improved_modes_on_a_stiction_plant_stay_finite_and_improve(mode):
     limits = (np.array([-20.0, -10.0]), np.array([20.0, 10.0]))
     result = learn(plant, reference, plant.c, plant.ts, trials=9, input_limits=limits, mode=mode)
     assert all(np.all(np.isfinite(u)) for u in result.inputs)
-    assert all(np.all(np.isfinite(x)) for x in result.states)
-    # The learner knows no joint range, so staying off the end stops is not asserted: the
-    # predictive mode reached them (|q| >= 1 rad) on some seeds of this plant (seeds 0-11:
-    # 3 of 12; 1 of 12 with the linear part fitted without the probes). On a rig the trial
-    # manager aborts a trial that leaves the joint range.
+    # every learned trial stays clear of the end stops (at twice the reference's excursion)
+    assert max(np.abs(x[:, :2]).max() for x in result.states) < plant.stop
     learning = [e for e, phase in zip(result.normalized_errors, result.phases) if phase == "learning"]
     assert learning and min(learning) < 1.0
 

@@ -147,28 +147,34 @@ def test_probes_identify_the_input_gain_that_closed_loop_trials_alone_get_wrong(
         np.testing.assert_allclose(gp.x_mean, regressors.mean(axis=0))
 
 
-def test_learner_fits_the_linear_part_on_its_probes_and_training_trials():
-    plant = NonlinearPlant3()
-    reference = smooth_reference(30, [0.4, -0.3, 0.2], plant.c @ plant.x0)
-    learner = AIMOLE(reference, plant.c, 0.05, seed=3, num_inputs=3, mode="predictive")
-    trials = []
-    while learner.num_trials < 6:
-        u = learner.next_input()
-        x = plant.run_trial(u)
-        trials.append(Trial(len(trials), u, x))
+@pytest.mark.parametrize("feedback", [True, False])
+def test_feedback_learner_fits_the_linear_part_on_its_probes_too(feedback):
+    from core_plants import FeedbackLinearPlant
+
+    plant = FeedbackLinearPlant()
+    reference = smooth_reference(40, [0.3, -0.2], plant.c @ plant.x0)
+    learner = AIMOLE(reference, plant.c, 0.05, feedback=feedback)
+    trials, num_probes, probes = [], 0, []
+    while not probes and learner.num_trials < 12:  # until a probe has left the GPs' data
+        u, law = learner.next_input(), learner.feedback_law
+        x = plant.run_trial(u, feedback=law)
+        applied = plant.last_applied_input
+        trials.append(Trial(len(trials), applied, x))
         if learner.phase == "probing":
             num_probes = len(trials)
-        learner.observe(u, x)
-    training = learner.rule.training_trials(None, trials)
-    assert max(t.index for t in training) >= num_probes  # learning trials are in it
-    chosen = {t.index for t in training}
-    probes = [(t.u, t.x) for t in trials[:num_probes] if t.index not in chosen]
-    assert probes  # some probes left the GPs' data
-    expected = GPDynamicsModel(6, 3, seed=0, linear_mean=True).fit(
+        learner.observe(applied, x)
+        if learner.phase == "learning" and len(trials) > num_probes:
+            training = learner.rule.training_trials(None, trials)
+            chosen = {t.index for t in training}
+            probes = [(t.u, t.x) for t in trials[:num_probes] if t.index not in chosen]
+    assert probes
+    with_probes = GPDynamicsModel(4, 2, seed=0, linear_mean=True).fit(
         [(t.u, t.x) for t in training], linear_trials=probes)
-    without = GPDynamicsModel(6, 3, seed=0, linear_mean=True).fit([(t.u, t.x) for t in training])
+    without = GPDynamicsModel(4, 2, seed=0, linear_mean=True).fit([(t.u, t.x) for t in training])
+    assert np.abs(without.linear_gain - with_probes.linear_gain).max() > 1e-6
+    # with a feedback law the probes feed the linear part; feedforward trials alone otherwise
+    expected = with_probes if feedback else without
     np.testing.assert_allclose(learner.model.linear_gain, expected.linear_gain, rtol=1e-10, atol=1e-14)
-    assert np.abs(without.linear_gain - expected.linear_gain).max() > 1e-6
 
 
 @pytest.mark.parametrize("shrink", [0.0, 1e-9])

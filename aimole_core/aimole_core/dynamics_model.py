@@ -29,16 +29,17 @@ trial corrects for it, as in any ILC.
 
 Identification data
 -------------------
-The linear part can be fitted on more trials than the GPs (``fit(..., linear_trials=...)``),
-and the learner passes the probes. Learning trials all follow nearly the same path, their
-torques nearly a function of their states (the learned feedforward along the reference, plus
-the feedback law's ``-K (x - x_pred)`` in the feedback mode), so least squares on them alone
-cannot tell what the torque does from what the state does: the closed-loop identification
-problem, whose least-squares input gain is ill-conditioned and biased by the measurement noise
-the feedback feeds back. The probes' torques are excited independently of the states and keep
-the input direction identified (test: a linear plant under a state feedback, where the input
-gain fitted on its closed-loop trials alone is 17 % off and with three probes 0.5 %).
-The residual GPs stay local to the recent trials, which they must describe.
+The linear part can be fitted on more trials than the GPs (``fit(..., linear_trials=...)``);
+the learner passes the probes in the feedback mode. There every learning trial's torque is
+``u_ff - K (x_measured - x_pred)``: a function of the trial's own measured states, noise
+included, so least squares on those trials alone cannot tell what the torque does from what the
+state does (the closed-loop identification problem) and its input gain is biased and
+ill-conditioned. The probes' torques are excited independently of the states and keep the
+input direction identified (test: a linear plant under a state feedback, where the input gain
+fitted on its closed-loop trials alone is 17 % off and with three probes 0.5 %). Feedforward
+trials' torques are fixed before the trial and carry no such bias, and there the probes made
+the fixed benchmark motions worse (docs/BENCHMARKS.md, "Identification data"). The residual
+GPs stay local to the recent trials.
 """
 
 from __future__ import annotations

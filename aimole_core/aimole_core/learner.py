@@ -167,7 +167,8 @@ def fit_and_propose(rule: StepRule, problem: LearningProblem, trials: Sequence[T
     warm_starts : list of ndarray, optional
         Previous GP optimum per state.
     num_probes : int, optional
-        How many of the first ``trials`` were probes (they feed the model's linear part).
+        How many of the first ``trials`` were probes; they feed the model's linear part
+        (:mod:`.dynamics_model` notes "Identification data"). 0: none do.
 
     Returns
     -------
@@ -226,7 +227,7 @@ def learning_update(
     history = [Trial(k, np.asarray(u, dtype=float), np.asarray(x, dtype=float))
                for k, (u, x) in enumerate(trials)]
     rule.start(problem, history)
-    proposal, model = fit_and_propose(rule, problem, history, warm_starts, len(history))
+    proposal, model = fit_and_propose(rule, problem, history, warm_starts)
     return proposal.input, proposal.model or model, proposal.report
 
 
@@ -255,7 +256,9 @@ class AIMOLE:
         fully actuated robots). Must agree with ``input_limits`` if both are given.
     feedback : bool
         Design a time-varying LQR feedback law for every learning trial (:mod:`.feedback`,
-        :attr:`feedback_law`); probes stay feedforward only (there is no model yet).
+        :attr:`feedback_law`); probes stay feedforward only (there is no model yet), and the
+        model's linear part is fitted on them too (:mod:`.dynamics_model` notes
+        "Identification data").
 
     Attributes
     ----------
@@ -417,7 +420,11 @@ class AIMOLE:
             rule.judge(problem, trial)
         if phase == "learning":
             start = time.perf_counter()
-            proposal, model = fit_and_propose(rule, problem, trials, warm, num_probes)
+            # with a feedback law the learning trials' torques depend on their own measured
+            # states, and the probes keep the model's linear part identified (.dynamics_model
+            # notes "Identification data")
+            proposal, model = fit_and_propose(rule, problem, trials, warm,
+                                              num_probes if self.feedback else 0)
             next_input, report = proposal.input, proposal.report
             warm = model.log_hyperparameters
             model = proposal.model or model
