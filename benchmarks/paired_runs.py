@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
+from scipy.stats import gmean
 
 from targets import wild_trials
 
@@ -56,11 +57,6 @@ def runs_of(data: Mapping, method: Optional[str] = None) -> Dict[str, dict]:
             if method is None or key.split(" | ")[0] == method}
 
 
-def geometric_mean(values: Sequence[float]) -> float:
-    """``exp(mean(log(values)))`` of positive numbers."""
-    return float(math.exp(np.mean(np.log(np.asarray(values, dtype=float)))))
-
-
 def paired_ratios(base: Mapping[str, dict], new: Mapping[str, dict], figure: str) -> Dict[str, float]:
     """``new / base`` of one figure for every run both hold.
 
@@ -84,7 +80,7 @@ def paired_ratios(base: Mapping[str, dict], new: Mapping[str, dict], figure: str
 def summary(ratios: Mapping[str, float]) -> dict:
     """Geometric mean, median and count of ratios below 1 (better) and above 1 (worse)."""
     values = list(ratios.values())
-    return {"runs": len(values), "geometric_mean": geometric_mean(values),
+    return {"runs": len(values), "geometric_mean": float(gmean(values)),
             "median": float(np.median(values)), "better": sum(v < 1.0 for v in values),
             "worse": sum(v > 1.0 for v in values)}
 

@@ -317,7 +317,6 @@ class AIMOLE:
         self._excitation = ExcitationSearch(self.reference, self.sample_time, self.num_inputs,
                                             self.input_limits, self.seed)
         self._trials: List[Trial] = []
-        self._num_probes = 0  # known once probing has ended
         self._first_error_norm: Optional[float] = None
         self._warm_starts: Optional[List[np.ndarray]] = None
         self._next_input = self._excitation.next_probe()
@@ -401,7 +400,6 @@ class AIMOLE:
                                   self.noise_std, self.seed)
         report, model, warm, seconds = self.last_report, self.model, self._warm_starts, 0.0
         state_noise, law, refusal = self.state_noise, None, None
-        num_probes = self._num_probes
         measured_bounds = dict(self._measured_bounds)
         if self.feedback_law is not None:
             measured_bounds[trial.index] = measured_bound(demanded_correction(self.feedback_law, x),
@@ -414,7 +412,6 @@ class AIMOLE:
                 next_input = excitation.next_probe()
             else:
                 phase = "learning"
-                num_probes = len(trials)
                 rule.start(problem, trials)
         else:
             rule.judge(problem, trial)
@@ -424,7 +421,7 @@ class AIMOLE:
             # states, and the probes keep the model's linear part identified (.dynamics_model
             # notes "Identification data")
             proposal, model = fit_and_propose(rule, problem, trials, warm,
-                                              num_probes if self.feedback else 0)
+                                              excitation.probes_done if self.feedback else 0)
             next_input, report = proposal.input, proposal.report
             warm = model.log_hyperparameters
             model = proposal.model or model
@@ -441,7 +438,7 @@ class AIMOLE:
         self.state_noise, self.feedback_law, self.feedback_refusal = state_noise, law, refusal
         self._foreign_inputs = foreign
         self._measured_bounds = measured_bounds
-        self._trials, self._num_probes = trials, num_probes
+        self._trials = trials
         self._first_error_norm = first
         self.normalized_errors.append(eps)
         self._next_input = next_input
