@@ -19,7 +19,7 @@ from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams
 from std_msgs.msg import Empty, Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
-from aimole_ros import topics
+from aimole_ros import topics, trial_execution
 from aimole_ros.recorded_experiment import RecordedExperiment
 from aimole_ros.conversions import (
     InputTrajectoryData,
@@ -139,6 +139,9 @@ def test_learner_node_skips_an_aborted_trial_like_an_offline_aimole_that_never_s
             sent = _sent_input(probe, nodes, inputs, index)
             np.testing.assert_array_equal(sent, offline.next_input())
             if index == aborted_index:  # first a run of this input that the trial manager cut
+                # the previous trial's progress travels on another topic than this input and
+                # may arrive after it: counted first, so that the count below means "nothing new"
+                assert probe.spin_until(lambda: len(progress) == index, 30.0), nodes.log("learner")
                 cut = arm_trial(index + 100, reference.name, sent)  # other noise than the rerun's
                 result_pub.publish(trial_result_to_msg(TrialData(
                     index, reference.name, SAMPLE_TIME, JOINTS, cut.inputs, STATES, cut.states,
@@ -380,7 +383,46 @@ def test_a_trial_manager_streams_nothing_before_the_recorder_is_matched_with_its
         recorder.publisher(Empty, topics.RECORDER_ALIVE, topics.RECORDER_ALIVE_QOS)  # alive
         recorder.publisher(String, topics.RECORDER_MATCHED, topics.LATCHED_QOS).publish(String(data=""))
         log = _refused_start(nodes, recorder, recorder_node="recorder")
-    assert "no recorder node 'recorder' after 5.0 s: not starting" in log
+    # the refusal says what is missing: the report lists none of the publishers that matter
+    assert (f"no recorder node 'recorder' (its report on {topics.RECORDER_MATCHED} does not list the "
+            f"publishers on ") in log and "after 5.0 s: not starting" in log
+    for topic in (topics.EFFORT_COMMANDS, topics.INPUT_TRAJECTORY, topics.REFERENCE, topics.TRIAL_RESULT):
+        assert topic in log.split("does not list the publishers on ", 1)[1].splitlines()[0]
+
+
+class _Waiting(trial_execution.TrialExecution):
+    """The peer wait of a trial manager on a clock of its own: each spin takes a second, and
+    ``missing`` says what is missing until ``ready_after`` seconds have passed."""
+
+    def __init__(self, ready_after: float, startup_timeout: float) -> None:
+        self.now, self.ready_after, self.startup_timeout = 0.0, ready_after, startup_timeout
+        self.logged: list[str] = []
+
+    def missing_peer(self) -> str | None:
+        return "recorder node 'recorder' (no live heartbeat)" if self.now < self.ready_after else None
+
+    def spin_until(self, done, timeout: float) -> bool:
+        deadline = self.now + timeout
+        while not done():
+            if self.now >= deadline:
+                return False
+            self.now += 1.0
+        return True
+
+    def get_logger(self):
+        return type("Logger", (), {"info": lambda _, text: self.logged.append(text)})()
+
+
+@pytest.mark.parametrize("ready_after, missing, logs", [
+    (25.0, None, 2),  # at 10 and 20 s, then ready
+    (1e9, "recorder node 'recorder' (no live heartbeat)", 6)])  # at 10 .. 60 s, then given up
+def test_the_peer_wait_logs_what_is_missing_every_ten_seconds(monkeypatch, ready_after, missing, logs):
+    node = _Waiting(ready_after, startup_timeout=60.0)
+    monkeypatch.setattr(trial_execution.time, "monotonic", lambda: node.now)
+    assert node.wait_for_peers() == missing
+    assert len(node.logged) == logs
+    assert node.logged[0] == ("waiting for the recorder node 'recorder' (no live heartbeat) "
+                              "(10 s of startup_timeout 60.0 s)")
 
 
 def test_a_trial_manager_with_a_recorder_refuses_a_learner_name_it_cannot_find(tmp_path):

@@ -123,8 +123,9 @@ class MotionServer:
 
         try:
             # just after start, discovery may still be pairing the nodes: wait for it, bounded
-            if not node.spin_until(lambda: node.missing_peer() is None, node.startup_timeout):
-                raise TrialAborted(f"refused: the arm is not ready: no {node.missing_peer()} "
+            missing = node.wait_for_peers()
+            if missing is not None:
+                raise TrialAborted(f"refused: the arm is not ready: no {missing} "
                                    f"after {node.startup_timeout} s")
             trials = node.learn(goal.reference, goal.trial_budget)
             for trial_index in trials:

@@ -46,6 +46,10 @@ from aimole_ros.motion_server import TrialAborted
 from aimole_ros.safety import padded_inputs, padded_states
 
 
+#: How often :meth:`TrialExecution.wait_for_peers` logs what it still waits for [s].
+PEER_WAIT_LOG_S = 10.0
+
+
 class IntruderAborted(TrialAborted):
     """A trial ended because another node publishes on the command topic."""
 
@@ -89,21 +93,22 @@ class TrialExecution:
             raise TrialAborted(f"recorder gone: {self._recorder_node!r} stopped asserting its "
                                f"liveliness on {topics.RECORDER_ALIVE} (killed, or see its log)")
 
-    def _recorder_subscribed(self) -> bool:
-        """True once the recorder node is alive, subscribes to every topic of the experiment
-        and reports its subscriptions matched with every publisher of this node and of the
-        learner node on them (:data:`aimole_ros.topics.RECORDER_MATCHED`), among them at least
-        this node's reference, command and result publishers and the learner's input one."""
+    def _recorder_missing(self) -> str | None:
+        """What keeps the recorder from being ready, or None once it is alive, subscribes to
+        every topic of the experiment and reports its subscriptions matched with every
+        publisher of this node and of the learner node on them
+        (:data:`aimole_ros.topics.RECORDER_MATCHED`), among them at least this node's
+        reference, command and result publishers and the learner's input one."""
         if self._recorder_alive == 0:
-            return False
+            return f"no live heartbeat on {topics.RECORDER_ALIVE}"
         recorder = self._recorder_node.lstrip("/")
         for topic in topics.EXPERIMENT_TOPICS:
             nodes = {info.node_name for info in self.get_subscriptions_info_by_topic(topic)}
             if recorder not in nodes:
-                return False
+                return f"no subscription to {topic} on the graph"
         if recorder not in {info.node_name for info in
                             self.get_publishers_info_by_topic(topics.RECORDER_MATCHED)}:
-            return False
+            return f"no publisher of {topics.RECORDER_MATCHED} on the graph"
         namespace = self.get_namespace()
         # What a trial cannot be replayed without must be listed even before this node's graph
         # shows it (an empty list proves nothing): its own publishers and the learner's inputs.
@@ -113,9 +118,18 @@ class TrialExecution:
                                                             self._learner_node, namespace)
         shown = {topic: node_publishers(self, topic, self._learner_node, namespace)
                  for topic in (topics.PROGRESS, topics.LEARNER_CONFIG)}
+        required.update({topic: endpoints for topic, endpoints in shown.items() if endpoints})
         report = self._reports[topics.RECORDER_MATCHED]
-        return lists_every(report, required) and lists_every(
-            report, {topic: endpoints for topic, endpoints in shown.items() if endpoints})
+        unlisted = sorted(topic for topic, endpoints in required.items()
+                          if not lists_every(report, {topic: endpoints}))
+        if unlisted:
+            return (f"its report on {topics.RECORDER_MATCHED} does not list the publishers "
+                    f"on {', '.join(unlisted)}")
+        return None
+
+    def _recorder_subscribed(self) -> bool:
+        """True once the recorder is ready (:meth:`_recorder_missing` finds nothing missing)."""
+        return self._recorder_missing() is None
 
     def _watchdog_watching(self) -> bool:
         """True while the watchdog node publishes a report that lists this node's command
@@ -144,11 +158,38 @@ class TrialExecution:
             checks[f"learner node {self._learner_node!r} publishing {topics.INPUT_TRAJECTORY} "
                    "(parameter learner_node)"] = lambda: bool(node_publishers(
                        self, topics.INPUT_TRAJECTORY, self._learner_node, self.get_namespace()))
-            checks[f"recorder node {self._recorder_node!r}"] = self._recorder_subscribed
-        if self._watchdog_node:
-            checks[f"watchdog node {self._watchdog_node!r} watching the command publisher"] = \
-                self._watchdog_watching
-        return next((what for what, check in checks.items() if not check()), None)
+        missing = next((what for what, check in checks.items() if not check()), None)
+        if missing is None and self._recorder_node:
+            detail = self._recorder_missing()  # said, so that a slow rig's log tells what waits
+            if detail is not None:
+                missing = f"recorder node {self._recorder_node!r} ({detail})"
+        if missing is None and self._watchdog_node and not self._watchdog_watching():
+            missing = f"watchdog node {self._watchdog_node!r} watching the command publisher"
+        return missing
+
+    def wait_for_peers(self) -> str | None:
+        """Wait up to ``startup_timeout`` until :meth:`missing_peer` finds nothing missing,
+        logging what is still missing every :data:`PEER_WAIT_LOG_S` seconds (a slow rig's log
+        tells what it waits for).
+
+        Returns
+        -------
+        str or None
+            None once everything is matched; else what was still missing at the timeout.
+        """
+        started = time.monotonic()
+        logged = [started]
+
+        def ready() -> bool:
+            missing = self.missing_peer()
+            now = time.monotonic()
+            if missing is not None and now - logged[0] >= PEER_WAIT_LOG_S:
+                logged[0] = now
+                self.get_logger().info(f"waiting for the {missing} ({now - started:.0f} s of "
+                                       f"startup_timeout {self.startup_timeout} s)")
+            return missing is None
+
+        return None if self.spin_until(ready, self.startup_timeout) else self.missing_peer()
 
     def _reset_arm(self) -> np.ndarray:
         """Reset (home) the arm and return its initial state."""

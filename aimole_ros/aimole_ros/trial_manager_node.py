@@ -34,7 +34,7 @@ node's and the learner's publishers (:mod:`aimole_ros.recorder_node`), (if ``wat
 set) the watchdog reports its watch matched with the command publisher and, in
 realtime timing, joint states arrive (a killed driver's publisher stays on the graph until DDS's
 lease runs out); a second trial manager or learner on the graph (another experiment in the same
-ROS domain) stops it.
+ROS domain) stops it. While it waits it logs what is still missing every 10 s.
 
 Exit code of :func:`main`: 0 all trials done (serving: stopped by SIGINT/SIGTERM between
 trials), 1 a trial was aborted or interrupted, 2 the peers never appeared, 3 a bad parameter,
@@ -282,8 +282,9 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         """Without ``serve``: learn every reference for its trials; return the exit code."""
         self.trigger_configure()
         self.trigger_activate()
-        if not self.spin_until(lambda: self.missing_peer() is None, self.startup_timeout):
-            self.get_logger().error(f"no {self.missing_peer()} after {self.startup_timeout} s: not starting")
+        missing = self.wait_for_peers()
+        if missing is not None:
+            self.get_logger().error(f"no {missing} after {self.startup_timeout} s: not starting")
             return EXIT_NO_PEERS
         # A killed process stays on the graph until DDS drops it (~20 s): wait that out first.
         conflict: list[str | None] = [None]

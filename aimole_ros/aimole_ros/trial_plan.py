@@ -49,7 +49,7 @@ PARAMETERS = (
           "state newer than the previous tick's must arrive", 1),
     Param("learner_timeout", 600.0, "longest wait for an input trajectory [s]; a killed learner "
           "is noticed sooner, when DDS drops its publisher", 0.01),
-    Param("startup_timeout", 30.0, "longest wait for the peers before the first trial [s]", 0.0),
+    Param("startup_timeout", 60.0, "longest wait for the peers before the first trial [s]", 0.0),
     Param("reset_service", topics.RESET_SERVICE, "std_srvs/Trigger that homes the arm"),
     Param("recorder_node", "", "node that must record every topic first (empty: do not wait)"),
     Param("watchdog_node", "", "watchdog that must report its liveliness watch matched with the "

@@ -32,7 +32,7 @@ trial_manager:
     stale_state_limit: 3           # realtime: each tick needs a newer joint state within 3 samples
     learner_timeout: 600.0          # a GP update can take minutes on a small PC; a dead learner
                                    # is noticed sooner (its publisher leaves the graph, ~20 s)
-    startup_timeout: 30.0
+    startup_timeout: 60.0          # as long as `aimole experiment` gives its nodes to appear (rig.STARTUP_TIMEOUT_S)
     reset_service: /scara/reset    # a homing service on a real arm
     recorder_node: ""              # node that must record before the first trial (launch/CLI set it)
     watchdog_node: ""              # watchdog that must watch the command publisher before a trial (launch/CLI set it)
