@@ -499,14 +499,18 @@ def test_trial_manager_killed_between_trials_leaves_zero_torque_and_every_trial(
         assert learner.spin_until(lambda: references, 60.0), nodes.log("trial_manager")
         # the probe hears the trial manager's and the watchdog's commands from the first
         assert probe.spin_until(lambda: commands.subscription.get_publisher_count() >= 2, 30.0)
-        torques = np.tile([0.05, 0.02], (50, 1))  # non-zero to the last sample
+        # non-zero to the last sample, and the last one told apart from the others: the probe
+        # may miss the first commands (a reader can be matched before the writer knows of it)
+        last = [0.05, 0.02]
+        torques = np.column_stack([np.linspace(0.01, last[0], 50), np.full(50, last[1])])
         input_pub.publish(input_trajectory_to_msg(InputTrajectoryData(
             0, references[0].header.frame_id, ("joint1", "joint2"), 0.01, torques, "test", 0)))
         # trial 0 recorded (its split closed): the trial manager now waits for trial 1's input
         assert _spin_all((probe, learner), lambda: _recorded(bag_dir, topics.TRIAL_RESULT) == 1,
                          60.0), nodes.log("trial_manager")
-        assert _spin_all((probe, learner), lambda: len(commands.received) >= 50, 10.0)
-        assert commands.received[-1][1] == [0.05, 0.02]  # what the arm holds
+        assert _spin_all((probe, learner), lambda: any(data == last for _, data in commands.received),
+                         10.0), commands.received
+        assert commands.received[-1][1] == last  # what the arm holds
         killed_at = time.monotonic()
         manager.send_signal(signal.SIGKILL)
         assert manager.wait(timeout=10.0) == -signal.SIGKILL
