@@ -57,6 +57,27 @@ def runs_of(data: Mapping, method: Optional[str] = None) -> Dict[str, dict]:
             if method is None or key.split(" | ")[0] == method}
 
 
+def figure_of(run: Mapping, figure: str) -> float:
+    """A run's figure on its last trial (``FIGURES``): a method that runs fewer trials (PD
+    feedback, one trial, ``eps15`` stored as None) counts its last trial for trial 15.
+
+    Parameters
+    ----------
+    run : mapping
+        One run's record.
+    figure : str
+        Its key (``"eps15"``, ``"tip_rms_mm"``).
+
+    Returns
+    -------
+    float
+    """
+    value = run[figure]
+    if value is None and figure == "eps15":
+        value = run["eps"][-1]
+    return float(value)
+
+
 def paired_ratios(base: Mapping[str, dict], new: Mapping[str, dict], figure: str) -> Dict[str, float]:
     """``new / base`` of one figure for every run both hold.
 
@@ -70,7 +91,7 @@ def paired_ratios(base: Mapping[str, dict], new: Mapping[str, dict], figure: str
         raise ValueError("the two files share no run (same variant, reference and seed)")
     ratios = {}
     for key in common:
-        before, after = float(base[key][figure]), float(new[key][figure])
+        before, after = figure_of(base[key], figure), figure_of(new[key], figure)
         if not (before > 0.0 and after > 0.0 and math.isfinite(before) and math.isfinite(after)):
             raise ValueError(f"{figure} of {key} is not a positive number: {before}, {after}")
         ratios[key] = after / before
@@ -95,7 +116,7 @@ def report(base: Mapping[str, dict], new: Mapping[str, dict]) -> List[str]:
     ratios = {figure: paired_ratios(base, new, figure) for figure, _ in FIGURES}
     lines = []
     for key in ratios[FIGURES[0][0]]:
-        cells = [f"{label} {base[key][figure]:.4g} -> {new[key][figure]:.4g} "
+        cells = [f"{label} {figure_of(base[key], figure):.4g} -> {figure_of(new[key], figure):.4g} "
                  f"(x{ratios[figure][key]:.2f})" for figure, label in FIGURES]
         lines.append(f"{key}: " + "; ".join(cells))
     for figure, label in FIGURES:
@@ -105,8 +126,9 @@ def report(base: Mapping[str, dict], new: Mapping[str, dict]) -> List[str]:
                      f"{s['better']}, worse on {s['worse']}")
     for name, runs in (("base", base), ("new", new)):
         shared = {key: runs[key] for key in ratios[FIGURES[0][0]]}
-        cells = [f"{label} median {np.median([r[figure] for r in shared.values()]):.4g} worst "
-                 f"{max(r[figure] for r in shared.values()):.4g}" for figure, label in FIGURES]
+        values = {figure: [figure_of(r, figure) for r in shared.values()] for figure, _ in FIGURES}
+        cells = [f"{label} median {np.median(values[figure]):.4g} worst {max(values[figure]):.4g}"
+                 for figure, label in FIGURES]
         lines.append(f"{name}: " + "; ".join(cells) + f"; wild trials {wild_count(shared)}")
     return lines
 

@@ -21,7 +21,7 @@ import plant_family as family  # noqa: E402
 import yaml  # noqa: E402
 from trial_records import RIG_PARAMETERS, rig_joint_range, trial_records  # noqa: E402
 from sim_scara import HOME_POSE, ScaraParams, reference_torques  # noqa: E402
-from paired_runs import paired_ratios, report, runs_of, summary  # noqa: E402
+from paired_runs import figure_of, paired_ratios, report, runs_of, summary  # noqa: E402
 from targets import (first_trial, group_runs, median_worst, noise_floor, run_figures,  # noqa: E402
                      stall_windows, targets_table, value_at, verdict_table, verdicts,
                      wild_trials)
@@ -179,6 +179,16 @@ def test_paired_runs_ratios_known_answers():
     assert summary(paired_ratios(base_runs, new_runs, "tip_rms_mm"))["geometric_mean"] == pytest.approx(0.5)
     lines = report(base_runs, new_runs)
     assert lines[-2].endswith("wild trials 1") and lines[-1].endswith("wild trials 0")
+
+
+def test_paired_runs_count_a_one_trial_method_s_trial_as_its_last():
+    # PD feedback runs one trial and stores no eps15: that trial stands for every trial
+    base = {"pd_feedback | default | r | 0": {"eps15": None, "tip_rms_mm": 2.0, "eps": [0.04]}}
+    new = {"pd_feedback | default | r | 0": {"eps15": None, "tip_rms_mm": 1.0, "eps": [0.01]}}
+    assert figure_of(base["pd_feedback | default | r | 0"], "eps15") == 0.04
+    assert paired_ratios(runs_of(base), runs_of(new), "eps15") == {"default | r | 0": 0.25}
+    assert report(runs_of(base), runs_of(new))[0] == \
+        "default | r | 0: eps@15 0.04 -> 0.01 (x0.25); tip RMS mm @15 2 -> 1 (x0.50)"
 
 
 def test_paired_runs_refuse_what_cannot_be_paired():
