@@ -1,5 +1,6 @@
-"""Pinned by the benchmarks before numpy loads (:func:`pin`, called by :mod:`one_blas_thread`): the
-same floating-point kernels on every x86-64 machine that has AVX2.
+"""Pinned by the benchmarks (:func:`pin`, called by :mod:`one_blas_thread`) and by the test
+session (``tests/conftest.py``) before numpy loads: the same floating-point kernels on every
+x86-64 machine that has AVX2.
 
 Learning runs are chaotic in small numerical differences (docs/BENCHMARKS.md), and machines
 round differently where the libraries pick kernels by CPU: OpenBLAS (a DYNAMIC_ARCH build in

@@ -62,3 +62,18 @@ def test_a_benchmark_process_runs_the_pinned_kernels_and_a_callers_choice_wins()
     # caller's value is kept
     chosen = _kernels_of_a_benchmark_process(OPENBLAS_CORETYPE="Sandybridge")
     assert chosen.startswith("OpenBLAS Sandybridge,"), chosen
+
+
+@pytest.mark.skipif(not (X86 and pinned_kernels.has_avx2()), reason="needs an AVX2 machine")
+def test_the_test_session_runs_on_the_pinned_kernels():
+    # tests/conftest.py pins them before numpy loads, for this process and the nodes it starts
+    import numpy  # noqa: F401  (loaded, so its dispatch and OpenBLAS report what they run)
+    import scipy.linalg  # noqa: F401
+
+    pinned = {"OPENBLAS_CORETYPE": pinned_kernels.OPENBLAS_CORE,
+              "NPY_DISABLE_CPU_FEATURES": pinned_kernels.NUMPY_TARGETS_ABOVE_AVX2}
+    assert set(pinned) <= set(os.environ), "conftest.py pinned nothing"
+    if any(os.environ[name] != value for name, value in pinned.items()):
+        pytest.skip("the caller chose other kernels")  # a caller's choice wins
+    running = pinned_kernels.kernels()
+    assert running.startswith("OpenBLAS Haswell,") and "X86_V4" not in running, running
