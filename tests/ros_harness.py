@@ -33,9 +33,11 @@ COUNT = 50  # samples of such a trial
 TORQUE_LIMITS = np.array(ArmSpec().torque_limits)
 #: ``stale_state_limit`` of realtime trials in tests that are not about stale states: on a
 #: loaded 2-core machine the simulator's wall-clock timer can miss the default 3 sample periods
-#: (a trial then aborted "stale joint state" before the fault a test injects); 50 samples
-#: (0.5 s) leaves the ending of a trial to the fault under test.
-LOADED_STALE_LIMIT = 50
+#: (a trial then aborted "stale joint state" before the fault a test injects; once in CI even
+#: 50 samples, 0.5 s, at a trial's first tick). 200 samples (2 s at 10 ms) is the trial
+#: manager's ``robot_timeout``, the silence every trial tolerates anyway, and leaves the
+#: ending of a trial to the fault under test.
+LOADED_STALE_LIMIT = 200
 
 
 def short_reference(name: str, motion: str = "workspace_sweep") -> Reference:
