@@ -24,6 +24,10 @@ from scipy.stats import gmean
 
 from targets import wild_trials
 
+#: Relative change below which two runs' figures count as the same: a non-chaotic run (the
+#: baselines) reproduces to about 1e-15 on other library builds, a learning run that changed
+#: moves by far more than this.
+SAME_WITHIN = 1e-9
 #: Figures compared (the run's record key and its label).
 FIGURES = (("eps15", "eps@15"), ("tip_rms_mm", "tip RMS mm @15"))
 
@@ -99,11 +103,13 @@ def paired_ratios(base: Mapping[str, dict], new: Mapping[str, dict], figure: str
 
 
 def summary(ratios: Mapping[str, float]) -> dict:
-    """Geometric mean, median and count of ratios below 1 (better) and above 1 (worse)."""
+    """Geometric mean, median and count of ratios below 1 (better) and above 1 (worse), a ratio
+    within :data:`SAME_WITHIN` of 1 counting as neither (rounding, not a change)."""
     values = list(ratios.values())
     return {"runs": len(values), "geometric_mean": float(gmean(values)),
-            "median": float(np.median(values)), "better": sum(v < 1.0 for v in values),
-            "worse": sum(v > 1.0 for v in values)}
+            "median": float(np.median(values)),
+            "better": sum(v < 1.0 - SAME_WITHIN for v in values),
+            "worse": sum(v > 1.0 + SAME_WITHIN for v in values)}
 
 
 def wild_count(runs: Mapping[str, dict]) -> int:

@@ -181,6 +181,11 @@ def test_paired_runs_ratios_known_answers():
     assert lines[-2].endswith("wild trials 1") and lines[-1].endswith("wild trials 0")
 
 
+def test_paired_runs_count_rounding_as_neither_better_nor_worse():
+    s = summary({"a": 1.0 + 2e-16, "b": 1.0 - 2e-15, "c": 0.5, "d": 2.0})
+    assert s["runs"] == 4 and s["better"] == 1 and s["worse"] == 1
+
+
 def test_paired_runs_count_a_one_trial_method_s_trial_as_its_last():
     # PD feedback runs one trial and stores no eps15: that trial stands for every trial
     base = {"pd_feedback | default | r | 0": {"eps15": None, "tip_rms_mm": 2.0, "eps": [0.04]}}
