@@ -178,18 +178,19 @@ class TrialExecution:
             None once everything is matched; else what was still missing at the timeout.
         """
         started = time.monotonic()
-        logged = [started]
+        last = {"missing": None, "logged": started}  # the graph read once per check
 
         def ready() -> bool:
-            missing = self.missing_peer()
+            last["missing"] = missing = self.missing_peer()
             now = time.monotonic()
-            if missing is not None and now - logged[0] >= PEER_WAIT_LOG_S:
-                logged[0] = now
+            if missing is not None and now - last["logged"] >= PEER_WAIT_LOG_S:
+                last["logged"] = now
                 self.get_logger().info(f"waiting for the {missing} ({now - started:.0f} s of "
                                        f"startup_timeout {self.startup_timeout} s)")
             return missing is None
 
-        return None if self.spin_until(ready, self.startup_timeout) else self.missing_peer()
+        self.spin_until(ready, self.startup_timeout)
+        return last["missing"]
 
     def _reset_arm(self) -> np.ndarray:
         """Reset (home) the arm and return its initial state."""
