@@ -5,7 +5,9 @@ encoder noise, the ``reach_and_inject`` reference stretched to the trial length 
 N ms; below the generator's 0.5 s minimum the 0.5 s motion is resampled to N samples), torque
 limits ``ScaraParams.torque_limits``, the default learner mode, and real trials: the learner's
 own probes, then learning trials through the arm. Every ``N`` runs in a fresh process (so its
-peak resident memory is its own), with one BLAS thread.
+peak resident memory is its own), with one BLAS thread. The learner holds each input for its
+default number of samples (``AIMOLE.hold``: 10 at 1 kHz, so it learns ``N / 10`` samples);
+``--hold 1`` measures it learning every controller sample (the matrix-free path above 300).
 
 Printed per ``N``:
 
@@ -20,11 +22,13 @@ Printed per ``N``:
 * the growth exponents (log-log slopes) of the warm update time and of the update's memory
   between ``N = 1000`` and the largest ``N``.
 
-Then one seed of learning curves on ``reach_and_inject`` (3 s trial) at 100 Hz and at 1 kHz,
-15 trials each, and eps at trial 15 of both.
+Then learning curves on ``reach_and_inject`` (3 s trial) at 100 Hz and at 1 kHz (default
+hold), 15 trials each, per seed (``--curve-seeds``), eps at trial 15 of both and its median over
+the seeds. The two rates see other noise draws, and a learning path is chaotic in them, so
+the seeds' medians, not one seed's ratio, compare the rates.
 
 Run: ``PYTHONPATH=aimole_core:scara_task:sim_scara .venv/bin/python benchmarks/learner_update.py``
-(``--sizes``, ``--warm``, ``--no-curves``).
+(``--sizes``, ``--warm``, ``--hold``, ``--no-curves``, ``--curve-seeds``).
 """
 
 from __future__ import annotations
@@ -71,13 +75,14 @@ def maxrss_bytes() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: kilobytes
 
 
-def measure(num_samples: int, warm: int, seed: int = 0) -> dict:
+def measure(num_samples: int, warm: int, seed: int = 0, hold: int | None = None) -> dict:
     """Probes, the cold update and ``warm`` timed warm updates, then one traced update."""
     params = ScaraParams()
     arm = ScaraArm(params, sample_time=SAMPLE_TIME, seed=seed)
     limits = np.array(params.torque_limits)
     reference = stretched_reference(num_samples)
-    learner = AIMOLE(reference, arm.output_matrix, SAMPLE_TIME, input_limits=(-limits, limits), seed=seed)
+    learner = AIMOLE(reference, arm.output_matrix, SAMPLE_TIME, input_limits=(-limits, limits), seed=seed,
+                     hold=hold)
     rss_start = maxrss_bytes()
     updates = []
     probes = 0
@@ -101,7 +106,7 @@ def measure(num_samples: int, warm: int, seed: int = 0) -> dict:
         if traced:
             record["traced_peak"] = peak
         updates.append(record)
-    return {"n": num_samples, "probes": probes, "updates": updates,
+    return {"n": num_samples, "probes": probes, "updates": updates, "hold": learner.hold,
             "rss_growth": maxrss_bytes() - rss_start, "load": os.getloadavg()[0]}
 
 
@@ -119,13 +124,14 @@ def learning_curve(sample_time: float, seed: int = 0, trials: int = 15, duration
         learner.observe(u, x)
         if learner.phase == "learning":
             seconds.append(time.perf_counter() - start)
-    return {"sample_time": sample_time, "seed": seed, "n": reference.shape[0],
+    return {"sample_time": sample_time, "seed": seed, "n": reference.shape[0], "hold": learner.hold,
             "eps": learner.normalized_errors, "update_seconds": seconds}
 
 
 def dense_comparison(num_samples: int, seed: int = 0) -> dict:
-    """One warm update on the same learner state by both paths: the dense ``P`` with the batched
-    model step (what long trials used before the operator), and the default (matrix-free)."""
+    """One warm update on the same learner state by both paths, learning every controller
+    sample (``hold=1``): the dense ``P`` with the batched model step, and the default
+    (matrix-free) path."""
     import copy
     import importlib
 
@@ -136,7 +142,7 @@ def dense_comparison(num_samples: int, seed: int = 0) -> dict:
     arm = ScaraArm(params, sample_time=SAMPLE_TIME, seed=seed)
     limits = np.array(params.torque_limits)
     learner = AIMOLE(stretched_reference(num_samples), arm.output_matrix, SAMPLE_TIME,
-                     input_limits=(-limits, limits), seed=seed)
+                     input_limits=(-limits, limits), seed=seed, hold=1)
     while learner.phase != "learning":  # the probes and the first (cold) update
         u = learner.next_input()
         learner.observe(u, arm.run_trial(u))
@@ -166,7 +172,7 @@ def child(args: argparse.Namespace) -> None:
     if args.curve is not None:
         print(json.dumps(learning_curve(args.curve, args.seed)))
     else:
-        print(json.dumps(measure(args.child, args.warm)))
+        print(json.dumps(measure(args.child, args.warm, hold=args.hold)))
 
 
 def run_child(*extra: str) -> dict:
@@ -183,6 +189,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--sizes", type=int, nargs="*", default=[300, 1000, 3000, 5000])
     parser.add_argument("--warm", type=int, default=4, help="timed warm updates per N (median)")
+    parser.add_argument("--hold", type=int, default=None,
+                        help="controller samples per learned input (default: the learner's, 10 at 1 kHz)")
     parser.add_argument("--no-curves", action="store_true", help="skip the 100 Hz / 1 kHz learning curves")
     parser.add_argument("--curve-seeds", type=int, default=1, help="seeds 0.. of the learning curves")
     parser.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
@@ -198,7 +206,8 @@ def main() -> None:
 
     rows = []
     for n in args.sizes:
-        result = run_child("--child", str(n), "--warm", str(args.warm))
+        result = run_child("--child", str(n), "--warm", str(args.warm),
+                           *(["--hold", str(args.hold)] if args.hold is not None else []))
         cold, warm_updates, traced = result["updates"][0], result["updates"][1:-1], result["updates"][-1]
         order = np.argsort([u["seconds"] for u in warm_updates])
         median = warm_updates[order[len(order) // 2]]
@@ -208,7 +217,7 @@ def main() -> None:
                          load=result["load"],
                          warm_max=max(u["seconds"] for u in warm_updates), split=median["split"],
                          duration=duration, traced=traced["traced_peak"], rss=result["rss_growth"],
-                         probes=result["probes"]))
+                         probes=result["probes"], hold=result["hold"]))
 
     if rows:
         print_table(rows, args.warm)
@@ -221,8 +230,9 @@ def print_table(rows: list, warm: int) -> None:
 
     print(f"AI-MOLE learner update on the simulated SCARA at 1 kHz ({MOTION}, torque limits, default mode), "
           f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']} (the targets are for one); "
-          f"{MAX_HYPER_POINTS} hyperparameter points, {MAX_CENTRES} DTC centres, dense P up to N={DENSE_MAX_SAMPLES}")
-    header = (f"{'N':>5} {'trial s':>7} | {'first s':>7} {'cpu s':>6} {'x trial':>7} | {'warm s':>6} {'max s':>6}"
+          f"{MAX_HYPER_POINTS} hyperparameter points, {MAX_CENTRES} DTC centres, dense P up to "
+          f"{DENSE_MAX_SAMPLES} learned samples")
+    header = (f"{'N':>5} {'hold':>4} {'learned':>7} {'trial s':>7} | {'first s':>7} {'cpu s':>6} {'x trial':>7} | {'warm s':>6} {'max s':>6}"
               f" {'cpu s':>6} {'x trial':>7}"
               f" | {'fit':>5} {'roll+P':>6} {'weights':>7} {'step':>5} | {'update peak MB':>14} {'RSS growth MB':>13}"
               f" {'dense P MB':>10}")
@@ -231,12 +241,14 @@ def print_table(rows: list, warm: int) -> None:
     for row in rows:
         split = row["split"]
         dense_mb = (2 * row["n"]) ** 2 * 8 / 1e6
-        print(f"{row['n']:5d} {row['duration']:7.1f} | {row['cold']:7.2f} {row['cold_cpu']:6.2f}"
+        print(f"{row['n']:5d} {row['hold']:4d} {-(-row['n'] // row['hold']):7d} {row['duration']:7.1f} |"
+              f" {row['cold']:7.2f} {row['cold_cpu']:6.2f}"
               f" {row['cold'] / row['duration']:7.2f} | {row['warm']:6.2f} {row['warm_max']:6.2f} {row['warm_cpu']:6.2f}"
               f" {row['warm'] / row['duration']:7.2f} |"
               f" {split['fit']:5.2f} {split['rollout']:6.2f} {split['weights']:7.2f} {split['step']:5.2f} |"
               f" {row['traced'] / 1e6:14.1f} {row['rss'] / 1e6:13.1f} {dense_mb:10.1f}")
-    print(f"s: wall time of AIMOLE.observe, cpu s: its process CPU time; x trial: wall / trial duration; "
+    print(f"hold: controller samples per learned input, learned: samples the learner works on; "
+          f"s: wall time of AIMOLE.observe, cpu s: its process CPU time; x trial: wall / trial duration; "
           f"warm: median of {warm} updates after the first; split: of the median update (wall); "
           "update peak: tracemalloc peak of one more warm update; RSS growth: ru_maxrss over the whole run; "
           f"probes per N: {', '.join(str(r['probes']) for r in rows)}; "
@@ -255,7 +267,8 @@ def print_table(rows: list, warm: int) -> None:
 def compare_and_curves(args: argparse.Namespace) -> None:
     if args.dense_compare:
         print()
-        print("One warm update on the same learner state: dense P + batched model step vs the default path")
+        print("One warm update on the same learner state, learning every sample (hold 1): "
+              "dense P + batched model step vs the default path")
         print(f"{'N':>5} | {'dense s':>7} {'cpu s':>6} | {'default s':>9} {'cpu s':>6} |"
               f" {'cpu speed-up':>12} | {'next input rel. diff':>20} {'step rel. diff':>14}")
         for n in args.dense_compare:
@@ -269,15 +282,22 @@ def compare_and_curves(args: argparse.Namespace) -> None:
         return
     print()
     print(f"Learning curves, {MOTION}, 3 s trial, default mode, 15 trials (probes included)")
+    finals = []
     for seed in range(args.curve_seeds):
         curves = [run_child("--curve", str(ts), "--seed", str(seed)) for ts in (0.01, SAMPLE_TIME)]
         for curve in curves:
             rate = f"{1.0 / curve['sample_time']:.0f} Hz"
-            print(f"seed {seed} {rate:>7} (N={curve['n']:4d}): eps " + " ".join(f"{e:.3f}" for e in curve["eps"])
+            print(f"seed {seed} {rate:>7} (N={curve['n']:4d}, hold {curve['hold']:2d}): eps " + " ".join(f"{e:.3f}" for e in curve["eps"])
                   + f" | update s median {np.median(curve['update_seconds']):.2f}, max {max(curve['update_seconds']):.2f}")
         eps_100, eps_1k = curves[0]["eps"][-1], curves[1]["eps"][-1]
+        finals.append((eps_100, eps_1k))
         print(f"seed {seed} eps at trial 15: 100 Hz {eps_100:.4f}, 1 kHz {eps_1k:.4f}, "
               f"ratio 1 kHz / 100 Hz {eps_1k / eps_100:.2f}")
+    if len(finals) > 1:
+        median_100, median_1k = np.median(finals, axis=0)
+        print(f"median over {len(finals)} seeds, eps at trial 15: 100 Hz {median_100:.4f}, 1 kHz {median_1k:.4f}, "
+              f"ratio {median_1k / median_100:.2f}; worst 100 Hz {max(f[0] for f in finals):.4f}, "
+              f"1 kHz {max(f[1] for f in finals):.4f}")
 
 
 if __name__ == "__main__":

@@ -157,6 +157,18 @@ def test_true_jacobian_is_causal_and_matches_direct_differences() -> None:
     assert np.all(np.diag(jacobian)[0::2] > 0) and np.all(np.diag(jacobian)[1::2] > 0)
 
 
+def test_the_arm_at_1_khz_behind_a_ten_sample_hold_is_the_arm_at_100_hz() -> None:
+    """What the learner relies on when it holds its inputs (aimole_core.sample_hold): seen at the
+    block starts, the 1 kHz arm with each torque held for 10 samples is the 100 Hz arm."""
+    torques = np.cumsum(np.random.default_rng(1).normal(0.0, 0.15, (300, 2)), axis=0)
+    at_100_hz = ScaraArm(PARAMS, sample_time=0.01, noise_std=0.0).simulate(torques)[:, :4]
+    at_1_khz = ScaraArm(PARAMS, sample_time=0.001, noise_std=0.0).simulate(
+        np.repeat(torques, 10, axis=0))[::10, :4]
+    assert np.abs(at_100_hz).max() > 0.5  # the arm moved (with friction, end stops aside)
+    # the integrators' own error (RK4 substeps of either rate), far below the encoder's count
+    np.testing.assert_allclose(at_1_khz, at_100_hz, rtol=0.0, atol=1e-7)
+
+
 # ---------------------------------------------------------------------------- references
 @pytest.mark.parametrize("duration", [1.0, 3.0, 6.0])
 def test_references_start_and_end_at_rest_at_home_within_limits(duration: float) -> None:

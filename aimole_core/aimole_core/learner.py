@@ -17,7 +17,9 @@ its *step rule* picks (:class:`.GPDynamicsModel`) and the rule proposes the next
 * ``"paper"`` (:class:`.PaperRule`): the literal method, ``lambda = 1`` and ``P`` the Jacobian
   of the open-loop GP roll-out, on the last ``H = 3`` trials.
 
-A caller may pass a :class:`.StepRule` of their own instead of a name.
+A caller may pass a :class:`.StepRule` of their own instead of a name. A controller faster than
+100 Hz gets each learned input held over several of its samples (:mod:`.sample_hold`): the
+learner works at 10 ms whatever the controller's rate.
 The learner always learns from what was applied (``u_applied``), which may differ from its
 proposal. Everything is deterministic given ``seed`` and the observations.
 
@@ -50,6 +52,7 @@ from .metrics import error_norm, normalized_error
 from .paper_rule import PaperRule
 from .predictive_step import PredictiveRule
 from .rollout import anchored_rollout
+from .sample_hold import SampleHold, hold_for
 from .step_rule import LearningProblem, Proposal, StepRule, Trial, UpdateReport
 from .trust_region import TrustRegionRule
 from .validation import (as_finite_array, check_shape, validate_input_limits, validate_mode,
@@ -241,7 +244,7 @@ class AIMOLE:
     output_matrix : ndarray, shape (O, M)
         ``C`` in ``y(n) = C x(n+1)``; fixes the state dimension ``M``.
     sample_time : float
-        Seconds per sample (used for the excitation's frequency content).
+        Seconds per sample of the plant's controller.
     input_limits : (low, high), optional
         Arrays of shape ``(R,)``; every proposed input respects them. They also fix ``R``.
     mode : None, str or StepRule
@@ -259,6 +262,10 @@ class AIMOLE:
         :attr:`feedback_law`); probes stay feedforward only (there is no model yet), and the
         model's linear part is fitted on them too (:mod:`.dynamics_model` notes
         "Identification data").
+    hold : int, optional
+        Controller samples over which each learned input is held (:mod:`.sample_hold`):
+        ``None`` (default) holds for :data:`.sample_hold.LEARNING_SAMPLE_TIME` (10 samples
+        at 1 kHz, 1 at 100 Hz and slower); 1 learns at the controller's rate.
 
     Attributes
     ----------
@@ -283,6 +290,8 @@ class AIMOLE:
         while probing).
     state_noise : ndarray, shape (M,), or None
         Measurement noise per state, estimated from the probes like :attr:`noise_std`.
+    hold : int
+        Controller samples per learned input.
     """
 
     def __init__(
@@ -295,6 +304,7 @@ class AIMOLE:
         seed: int = 0,
         num_inputs: Optional[int] = None,
         feedback: bool = False,
+        hold: Optional[int] = None,
     ) -> None:
         self.reference = validate_reference(reference)
         num_samples, num_outputs = self.reference.shape
@@ -314,9 +324,20 @@ class AIMOLE:
         self.seed = int(seed)
         self.num_samples, self.num_outputs = num_samples, num_outputs
         self.num_states = self.output_matrix.shape[1]
-        self._excitation = ExcitationSearch(self.reference, self.sample_time, self.num_inputs,
-                                            self.input_limits, self.seed)
+        if hold is None:
+            hold = hold_for(self.sample_time, num_samples)
+        elif isinstance(hold, bool) or not isinstance(hold, (int, np.integer)) \
+                or not 1 <= hold <= num_samples // 2:
+            raise ValueError(f"hold must be an integer in [1, {num_samples // 2}] (two learned "
+                             f"samples at least), got {hold!r}")
+        self.hold = int(hold)
+        # everything below the learner's interface works at its own rate (.sample_hold)
+        self._blocks = SampleHold(num_samples, self.hold)
+        self._learning_sample_time = self.sample_time * self.hold
+        self._excitation = ExcitationSearch(self._learning_reference(), self._learning_sample_time,
+                                            self.num_inputs, self.input_limits, self.seed)
         self._trials: List[Trial] = []
+        self._last_applied: Optional[np.ndarray] = None  # at the controller's rate
         self._first_error_norm: Optional[float] = None
         self._warm_starts: Optional[List[np.ndarray]] = None
         self._next_input = self._excitation.next_probe()
@@ -346,15 +367,20 @@ class AIMOLE:
         """Measurement-noise standard deviation per output estimated during probing."""
         return self._excitation.noise_std
 
+    def _learning_reference(self) -> np.ndarray:
+        """The reference samples the learner's outputs track at its own rate."""
+        return self._blocks.outputs(self.reference)
+
     def next_input(self) -> np.ndarray:
         """Input to apply on the next trial.
 
         Returns
         -------
         ndarray, shape (N, R)
-            A copy; within ``input_limits`` if given.
+            A copy; within ``input_limits`` if given; each learned value repeated over its
+            block of :attr:`hold` samples.
         """
-        return self._next_input.copy()
+        return self._blocks.expand(self._next_input)
 
     def output_of(self, x_measured: np.ndarray) -> np.ndarray:
         """Outputs ``y(n) = C x(n+1)`` of a measured state trajectory, shape ``(N, O)``."""
@@ -387,27 +413,30 @@ class AIMOLE:
         x = as_finite_array(x_measured, "x_measured", 2)
         check_shape(x, (self.num_samples + 1, self.num_states), "x_measured")
         foreign = self._foreign_count(u, x)
-        outputs = self.output_of(x)
-        norm = error_norm(self.reference, outputs)
+        norm = error_norm(self.reference, self.output_of(x))
         first = norm if self._first_error_norm is None else self._first_error_norm
         eps = normalized_error(norm, first)
+        applied = u
+        # the trial as the learner sees it at its own rate (.sample_hold)
+        u, x = self._blocks.block_means(u), self._blocks.states(x)
+        outputs = self.output_of(x)
         trial = Trial(self.num_trials, u, x)
         trials = self._trials + [trial]
 
         # compute everything on copies first, then commit: a failure leaves the learner as it was
         excitation, phase, rule = self._excitation, self.phase, copy.deepcopy(self.rule)
-        problem = LearningProblem(self.reference, self.output_matrix, self.input_limits,
+        problem = LearningProblem(self._learning_reference(), self.output_matrix, self.input_limits,
                                   self.noise_std, self.seed)
         report, model, warm, seconds = self.last_report, self.model, self._warm_starts, 0.0
         state_noise, law, refusal = self.state_noise, None, None
         measured_bounds = dict(self._measured_bounds)
         if self.feedback_law is not None:
-            measured_bounds[trial.index] = measured_bound(demanded_correction(self.feedback_law, x),
-                                                          self.feedback_law.correction_limit)
+            measured_bounds[trial.index] = measured_bound(
+                demanded_correction(self.feedback_law, x_measured), self.feedback_law.correction_limit)
         if phase == "probing":
             excitation = excitation.proposal_after(outputs, x[0] @ self.output_matrix.T)
             # the same white-noise floor estimate on every state (velocities included)
-            state_noise = noise_std_estimate(x[1:], excitation.cutoff * 2.0 * self.sample_time)
+            state_noise = noise_std_estimate(x[1:], excitation.cutoff * 2.0 * self._learning_sample_time)
             if not excitation.finished:
                 next_input = excitation.next_probe()
             else:
@@ -431,6 +460,8 @@ class AIMOLE:
                     measured_bounds, self.normalized_errors + [eps]))
                 law, refusal = self._design_law(proposal, model, trials, state_noise, bound)
                 proposal.feedback = law
+                if law is not None:
+                    law = self._blocks.expand_law(law)  # applied at the controller's rate
                 report.seconds["feedback"] = time.perf_counter() - feedback_start
             seconds = time.perf_counter() - start
 
@@ -438,7 +469,7 @@ class AIMOLE:
         self.state_noise, self.feedback_law, self.feedback_refusal = state_noise, law, refusal
         self._foreign_inputs = foreign
         self._measured_bounds = measured_bounds
-        self._trials = trials
+        self._trials, self._last_applied = trials, applied
         self._first_error_norm = first
         self.normalized_errors.append(eps)
         self._next_input = next_input
@@ -458,7 +489,7 @@ class AIMOLE:
         ndarray, shape (N, R)
         """
         if self.feedback_law is None:
-            return self._next_input.copy()
+            return self.next_input()
         return np.array([self.feedback_law.applied_input(n, x_measured[n])
                          for n in range(self.num_samples)])
 
@@ -466,7 +497,7 @@ class AIMOLE:
         """Consecutive trials (this one included) whose applied input was not the learner's
         choice; raises when there are two (see :meth:`observe`)."""
         expected = self.expected_input(x)
-        previous = self._trials[-1].u if self._trials else np.zeros_like(u)
+        previous = self._last_applied if self._last_applied is not None else np.zeros_like(u)
         deviation = float(np.linalg.norm(u - expected))
         # the trial tested the learner's step if what it applied is nearer the learner's choice
         # than the input it started from (the previous trial's; zero before the first)
@@ -524,6 +555,7 @@ def learn(
     seed: int = 0,
     num_inputs: Optional[int] = None,
     feedback: bool = False,
+    hold: Optional[int] = None,
 ) -> LearningResult:
     """Run AI-MOLE on a plant for a number of trials (probes included).
 
@@ -536,7 +568,7 @@ def learn(
         the state ``x_n`` it measured, the one it returns as row ``n``) and then expose what it
         applied as ``plant.last_applied_input`` (ndarray (N, R)); ``run_trial(u)`` without a law
         stays the plain feedforward trial.
-    reference, output_matrix, sample_time, input_limits, mode, seed, num_inputs, feedback
+    reference, output_matrix, sample_time, input_limits, mode, seed, num_inputs, feedback, hold
         As for :class:`AIMOLE`.
     trials : int
         Number of ``run_trial`` calls.
@@ -560,7 +592,7 @@ def learn(
         raise ValueError("feedback=True needs a plant whose run_trial(u, feedback=law) applies the "
                          f"law; {type(plant).__name__}.run_trial takes no feedback argument")
     learner = AIMOLE(reference, output_matrix, sample_time, input_limits, mode, seed, num_inputs,
-                     feedback)
+                     feedback, hold)
     result = LearningResult(mode=learner.mode)
     for _ in range(int(trials)):
         u, law = learner.next_input(), learner.feedback_law
