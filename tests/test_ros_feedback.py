@@ -273,15 +273,30 @@ def test_the_feedback_option_reaches_the_learner_node_only(tmp_path):
 FEEDBACK_TRIALS = 5  # one probe, one first update, then three trials with a law
 
 
-@pytest.fixture(scope="module")
-def feedback_run(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("feedback") / "run"
+def _feedback_experiment(tmp_path_factory, name: str, *options: str):
+    """``aimole experiment --feedback`` on reach_and_inject, as a user runs it."""
+    run_dir = tmp_path_factory.mktemp(name) / "run"
     completed = subprocess.run(
         [sys.executable, "-m", "aimole_ros.cli", "experiment", "--feedback", "--references",
          "reach_and_inject", "--trials", str(FEEDBACK_TRIALS), "--duration", str(DURATION),
-         "--output", str(run_dir)],
+         *options, "--output", str(run_dir)],
         env=experiment_environment(), capture_output=True, text=True, timeout=280)
     return run_dir, completed
+
+
+def _verified(run_dir) -> str:
+    """What ``aimole replay --verify`` printed on the run's bag (it must succeed)."""
+    replay = subprocess.run(
+        [sys.executable, "-m", "aimole_ros.cli", "replay", str(run_dir / "bag"), "--verify",
+         "--output", str(run_dir / "replay")],
+        env=experiment_environment(), capture_output=True, text=True, timeout=280)
+    assert replay.returncode == 0, replay.stdout + replay.stderr
+    return replay.stdout
+
+
+@pytest.fixture(scope="module")
+def feedback_run(tmp_path_factory):
+    return _feedback_experiment(tmp_path_factory, "feedback")
 
 
 @pytest.mark.timeout(600)
@@ -290,13 +305,9 @@ def test_feedback_experiment_runs_through_ros_and_its_bag_verifies(feedback_run)
     assert completed.returncode == 0, completed.stdout + completed.stderr
     assert f"reach_and_inject trial {FEEDBACK_TRIALS}: eps" in completed.stdout
     assert "applied another input than sent" not in (run_dir / "logs" / "learner.log").read_text()
-    replay = subprocess.run(
-        [sys.executable, "-m", "aimole_ros.cli", "replay", str(run_dir / "bag"), "--verify",
-         "--output", str(run_dir / "replay")],
-        env=experiment_environment(), capture_output=True, text=True, timeout=280)
-    assert replay.returncode == 0, replay.stdout + replay.stderr
-    assert f"verify reach_and_inject: PASS {FEEDBACK_TRIALS} inputs compared (" in replay.stdout
-    assert "with a feedback law), max deviation 0.000e+00 N m" in replay.stdout
+    printed = _verified(run_dir)
+    assert f"verify reach_and_inject: PASS {FEEDBACK_TRIALS} inputs compared (" in printed
+    assert "with a feedback law), max deviation 0.000e+00 N m" in printed
 
 
 @pytest.mark.timeout(600)
@@ -332,6 +343,44 @@ def test_the_recorded_applied_torques_are_the_law_at_the_recorded_states(feedbac
         # recorder's receive times interleave topics, so the run is found by its content)
         sent = np.array(commands)
         assert any(np.array_equal(sent[i:i + COUNT], applied) for i in range(len(sent) - COUNT + 1))
+
+
+@pytest.fixture(scope="module")
+def held_feedback_run(tmp_path_factory):
+    """The feedback experiment on a controller twice the learner's rate (200 Hz: hold 2)."""
+    return _feedback_experiment(tmp_path_factory, "held_feedback", "--sample-time", "0.005")
+
+
+@pytest.mark.timeout(600)
+def test_a_law_learned_at_the_learners_rate_runs_every_controller_sample_and_verifies(
+        held_feedback_run):
+    run_dir, completed = held_feedback_run
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    count = 2 * COUNT
+    with AnyReader([run_dir / "bag"]) as reader:
+        messages = [(c.topic, reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages()]
+    laws = {msg.trial_index: msg for topic, msg in messages
+            if topic == "/aimole/input_trajectory" and len(msg.feedback_gains)}
+    results = {msg.trial_index: msg for topic, msg in messages if topic == "/aimole/trial_result"}
+    assert laws, "no trial ran a law"
+    for index, msg in laws.items():
+        gains = np.array(msg.feedback_gains).reshape(count // 2, 2, 2, 4)
+        feedforward = np.array(msg.data).reshape(count // 2, 2, 2)
+        # one gain and one feedforward per pair of samples (the learner's 10 ms), applied at
+        # every sample from the state just measured
+        np.testing.assert_array_equal(gains[:, 0], gains[:, 1])
+        np.testing.assert_array_equal(feedforward[:, 0], feedforward[:, 1])
+        law = FeedbackLaw(gains.reshape(count, 2, 4), np.array(msg.feedback_states).reshape(count + 1, 4),
+                          feedforward.reshape(count, 2),
+                          correction_limit=(np.array(msg.feedback_correction_limit)
+                                            if len(msg.feedback_correction_limit) else None))
+        result = results[index]
+        applied = np.array(result.input).reshape(count, 2)
+        np.testing.assert_allclose(applied, _by_hand(law, np.array(result.states).reshape(count + 1, 4),
+                                                     TORQUE_LIMITS), rtol=0, atol=1e-12)
+        # within a pair the torques differ: the correction follows each measured state
+        assert np.abs(applied[1::2] - applied[0::2]).max() > 0.0
+    assert f"verify reach_and_inject: PASS {FEEDBACK_TRIALS} inputs compared (" in _verified(run_dir)
 
 
 @pytest.mark.timeout(600)
