@@ -218,6 +218,8 @@ def test_the_sample_time_option_runs_the_rig_at_that_rate(tmp_path):
     assert last.sec + 1e-9 * last.nanosec == pytest.approx(float(DURATION))
     assert messages["/aimole/trial_result"].sample_time == pytest.approx(0.005)
     assert "sample_time=0.005" in (run_dir / "logs" / "scara_sim.log").read_text()
+    # the learner works at its own 10 ms (aimole_core.sample_hold) and says so
+    assert "each learned input held for 2 samples" in (run_dir / "logs" / "learner.log").read_text()
 
 
 @pytest.mark.parametrize("arguments, message", [

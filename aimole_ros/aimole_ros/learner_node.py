@@ -193,8 +193,10 @@ class LearnerNode(Node):
         else:
             self._learner, first, inputs = resumed
         self._reference, self._reference_stamp = reference, stamp
+        hold = self._learner.hold
         self.get_logger().info(f"new reference {reference.name!r}: {reference.num_samples} "
                                f"samples at {reference.sample_time} s, mode {self._learner.mode}"
+                               + (f", each learned input held for {hold} samples" if hold > 1 else "")
                                + (f", resumed at trial {first}" if first else ""))
         self._publish_input(first, inputs)
 
