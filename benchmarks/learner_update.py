@@ -53,6 +53,7 @@ sys.path.insert(0, str(ROOT / "aimole_core"))
 sys.path.insert(0, str(ROOT / "sim_scara"))
 
 from aimole_core import AIMOLE  # noqa: E402
+from aimole_core.sample_hold import SampleHold  # noqa: E402
 from sim_scara import ScaraArm, ScaraParams, reference_motions  # noqa: E402
 
 SAMPLE_TIME = 0.001
@@ -241,7 +242,7 @@ def print_table(rows: list, warm: int) -> None:
     for row in rows:
         split = row["split"]
         dense_mb = (2 * row["n"]) ** 2 * 8 / 1e6
-        print(f"{row['n']:5d} {row['hold']:4d} {-(-row['n'] // row['hold']):7d} {row['duration']:7.1f} |"
+        print(f"{row['n']:5d} {row['hold']:4d} {SampleHold(row['n'], row['hold']).num_blocks:7d} {row['duration']:7.1f} |"
               f" {row['cold']:7.2f} {row['cold_cpu']:6.2f}"
               f" {row['cold'] / row['duration']:7.2f} | {row['warm']:6.2f} {row['warm_max']:6.2f} {row['warm_cpu']:6.2f}"
               f" {row['warm'] / row['duration']:7.2f} |"
