@@ -1,4 +1,5 @@
-"""Compare two runs of ``learning.py`` run by run: the same plants, motions and seeds, two cores.
+"""Compare two runs of ``learning.py`` run by run: the same plants, motions and seeds, two cores
+(or two methods: ``--new-method``).
 
 Learning runs are chaotic (one different step early changes every later trial), so two cores'
 medians over a few runs say little. Pairing does better: for every run both files hold (same
@@ -7,6 +8,7 @@ needle tip's RMS error on the last trial; printed per run, then the geometric me
 of the ratios, how many runs got better, and each file's median, worst and wild-trial count::
 
     PYTHONPATH=benchmarks python benchmarks/paired_runs.py BASE.json NEW.json [--method aimole]
+        [--new-method aimole_feedback]
 
 Pure functions of the JSON records (no simulator), tested in ``tests/test_family.py``.
 """
@@ -144,9 +146,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument("base", type=Path, help="learning.py JSON of the base core")
     parser.add_argument("new", type=Path, help="learning.py JSON of the new core, same runs")
     parser.add_argument("--method", help="compare this method's runs (default: the only one)")
+    parser.add_argument("--new-method", help="take this method's runs from NEW instead of --method's "
+                                             "(two methods on the same runs)")
     args = parser.parse_args(argv)
     base = runs_of(json.loads(args.base.read_text()), args.method)
-    new = runs_of(json.loads(args.new.read_text()), args.method)
+    new = runs_of(json.loads(args.new.read_text()), args.new_method or args.method)
     print("\n".join(report(base, new)))
     return 0
 

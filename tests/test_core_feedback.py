@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_discrete_are
 
-from aimole_core import AIMOLE, FeedbackLaw, LearningProblem, closed_loop_report, design_feedback, learn, riccati_gains
+from aimole_core import (AIMOLE, FeedbackLaw, LearningProblem, can_apply_feedback, closed_loop_report,
+                         design_feedback, learn, riccati_gains)
 from aimole_core.correction_bound import (best_trial_bound, correction_bound, demanded_correction,
                                           measured_bound)
 from aimole_core.feedback import stationary_cost, windowed_weights
@@ -198,6 +199,37 @@ def test_a_plant_that_does_not_tell_what_it_applied_is_refused():
     reference = smooth_reference(30, [0.3, -0.2], plant.c @ plant.x0)
     with pytest.raises(ValueError, match="last_applied_input"):
         learn(plant, reference, plant.c, 0.05, trials=8, feedback=True)
+
+
+def test_learn_designs_feedback_by_default_when_the_plant_can_apply_it():
+    reference = smooth_reference(30, [0.3, -0.2], LinearPlant().c @ LinearPlant().x0)
+    default = learn(FeedbackLinearPlant(), reference, LinearPlant().c, 0.05, trials=6)
+    asked = learn(FeedbackLinearPlant(), reference, LinearPlant().c, 0.05, trials=6, feedback=True)
+    assert default.with_feedback and asked.with_feedback
+    assert any(law is not None for law in default.feedback)
+    assert default.normalized_errors == asked.normalized_errors
+    declined = learn(FeedbackLinearPlant(), reference, LinearPlant().c, 0.05, trials=6, feedback=False)
+    assert not declined.with_feedback and all(law is None for law in declined.feedback)
+    assert declined.normalized_errors != default.normalized_errors
+
+
+def test_learn_stays_feedforward_by_default_on_a_plant_that_cannot_apply_a_law_or_tell_it():
+    class Silent(LinearPlant):  # takes a law but never says what it applied
+        def run_trial(self, u, feedback=None):
+            return LinearPlant.run_trial(self, u)
+
+    class Swallowing(FeedbackLinearPlant):  # any keyword: a law could vanish unapplied
+        def run_trial(self, u, **options):
+            return FeedbackLinearPlant.run_trial(self, u)
+
+    reference = smooth_reference(30, [0.3, -0.2], LinearPlant().c @ LinearPlant().x0)
+    plain = learn(LinearPlant(), reference, LinearPlant().c, 0.05, trials=5)
+    for plant in (LinearPlant(), Silent(), Swallowing()):
+        assert not can_apply_feedback(plant)
+        result = learn(plant, reference, plant.c, 0.05, trials=5)
+        assert not result.with_feedback and all(law is None for law in result.feedback)
+        assert result.normalized_errors == plain.normalized_errors
+    assert can_apply_feedback(FeedbackLinearPlant())
 
 
 def test_learning_with_feedback_converges_and_learns_from_the_applied_input():

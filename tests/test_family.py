@@ -8,11 +8,13 @@ members disjoint. The targets' functions are checked on synthetic sequences with
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
+
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
@@ -194,6 +196,19 @@ def test_paired_runs_count_a_one_trial_method_s_trial_as_its_last():
     assert paired_ratios(runs_of(base), runs_of(new), "eps15") == {"default | r | 0": 0.25}
     assert report(runs_of(base), runs_of(new))[0] == \
         "default | r | 0: eps@15 0.04 -> 0.01 (x0.25); tip RMS mm @15 2 -> 1 (x0.50)"
+
+
+def test_paired_runs_pair_two_methods_on_the_same_runs(tmp_path, capsys):
+    from paired_runs import main as paired_main
+
+    both = {"aimole | v | r | 0": run_record(0.1, 4.0), "aimole_feedback | v | r | 0": run_record(0.01, 1.0),
+            "aimole | v | r | 1": run_record(0.2, 2.0), "aimole_feedback | v | r | 1": run_record(0.4, 1.0)}
+    path = tmp_path / "both.json"
+    path.write_text(json.dumps(both))
+    assert paired_main([str(path), str(path), "--method", "aimole", "--new-method", "aimole_feedback"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[0] == "v | r | 0: eps@15 0.1 -> 0.01 (x0.10); tip RMS mm @15 4 -> 1 (x0.25)"
+    assert "better on 1, worse on 1" in printed[2] and "better on 2, worse on 0" in printed[3]
 
 
 def test_paired_runs_refuse_what_cannot_be_paired():

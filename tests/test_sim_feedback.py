@@ -154,3 +154,18 @@ def test_disturbance_parameters_are_validated():
         ScaraParams(heartbeat_direction=(0.0, 0.0))
     with pytest.raises(ValueError):
         ScaraParams(heartbeat_rate=0.0)
+
+
+def test_learn_runs_the_simulated_arm_with_feedback_by_default():
+    from aimole_core import can_apply_feedback, learn
+
+    arm = ScaraArm(seed=2)
+    assert can_apply_feedback(arm)
+    reference = reference_motions(0.01, 1.0)["reach_and_inject"]
+    limits = np.array(arm.params.torque_limits)
+    result = learn(arm, reference, arm.output_matrix, 0.01, trials=4, input_limits=(-limits, limits))
+    assert result.with_feedback
+    laws = [(law, u) for law, u in zip(result.feedback, result.inputs) if law is not None]
+    assert laws, result.phases  # the learning trials ran under a law
+    np.testing.assert_array_equal(result.inputs[-1], arm.last_applied_input)
+    assert all(np.all(np.abs(u) <= limits) for _, u in laws)

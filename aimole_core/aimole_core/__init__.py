@@ -8,7 +8,8 @@ Public API::
     learner.observe(u_applied, x_measured)
 
 Feedback (``AIMOLE(..., feedback=True)``, ``learn(..., feedback=True)``): a time-varying LQR
-law around every learned input, :class:`FeedbackLaw` (:mod:`aimole_core.feedback`).
+law around every learned input, :class:`FeedbackLaw` (:mod:`aimole_core.feedback`). ``learn``
+uses it by default on a plant that can apply a law (:func:`can_apply_feedback`).
 
 Step rules (``mode=``): :class:`PredictiveRule` (default), :class:`TrustRegionRule`,
 :class:`PaperRule`, or any :class:`StepRule` of the caller's. Building blocks for benchmarks: :func:`autonomous_weights`, :func:`norm_optimal_step`,
@@ -18,8 +19,8 @@ Step rules (``mode=``): :class:`PredictiveRule` (default), :class:`TrustRegionRu
 from .dynamics_model import GPDynamicsModel
 from .feedback import FeedbackLaw, closed_loop_report, design_feedback, riccati_gains
 from .gaussian_process import GaussianProcess, Hyperparameters
-from .learner import (AIMOLE, MODES, RULES, LearningResult, accepts_feedback, learn,
-                      learning_update, resolve_rule)
+from .learner import (AIMOLE, MODES, RULES, LearningResult, accepts_feedback,
+                      can_apply_feedback, learn, learning_update, resolve_rule)
 from .metrics import error_norm, normalized_errors
 from .paper_rule import PaperRule
 from .predictive_step import PredictiveReport, PredictiveRule
@@ -49,6 +50,7 @@ __all__ = [
     "UpdateReport",
     "accepts_feedback",
     "autonomous_weights",
+    "can_apply_feedback",
     "closed_loop_report",
     "design_feedback",
     "error_norm",

@@ -30,7 +30,11 @@ correction is bounded by the larger of the rule's trust-region bound and the dev
 best trial so far measured, if it ran a law (:mod:`.correction_bound`). A plant
 that changes the proposed input in ways the learner does not know (a feedback loop of its
 own) is refused: the rules take their steps from applied inputs, so such a plant would be
-given the same input trial after trial (see :meth:`AIMOLE.observe`).
+given the same input trial after trial (see :meth:`AIMOLE.observe`). :func:`learn` uses
+feedback by default whenever the plant can apply a law and tells what it applied
+(:func:`can_apply_feedback`): on the simulated SCARA and the randomised plant family that
+learner ends 10-150 times lower in eps than feedforward alone (docs/BENCHMARKS.md, "The
+default of learn").
 """
 
 from __future__ import annotations
@@ -39,7 +43,7 @@ import copy
 import inspect
 import time
 from dataclasses import dataclass, field
-from typing import Dict, List, Optional, Sequence, Tuple, Type, Union
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Type, Union
 
 import numpy as np
 
@@ -89,6 +93,8 @@ class LearningResult:
         The learner's proposal per trial (equal to ``inputs`` without feedback).
     feedback : list of FeedbackLaw or None
         The feedback law of each trial (``None``: feedforward only).
+    with_feedback : bool
+        Whether the learner designed feedback laws (``feedback`` of :func:`learn`, resolved).
     """
 
     normalized_errors: List[float] = field(default_factory=list)
@@ -99,6 +105,7 @@ class LearningResult:
     mode: str = MODES[0]
     feedforward: List[np.ndarray] = field(default_factory=list)
     feedback: List[Optional[FeedbackLaw]] = field(default_factory=list)
+    with_feedback: bool = False
 
 
 def resolve_rule(mode: Union[None, str, StepRule]) -> StepRule:
@@ -554,7 +561,7 @@ def learn(
     mode: Union[None, str, StepRule] = None,
     seed: int = 0,
     num_inputs: Optional[int] = None,
-    feedback: bool = False,
+    feedback: Optional[bool] = None,
     hold: Optional[int] = None,
 ) -> LearningResult:
     """Run AI-MOLE on a plant for a number of trials (probes included).
@@ -568,8 +575,12 @@ def learn(
         the state ``x_n`` it measured, the one it returns as row ``n``) and then expose what it
         applied as ``plant.last_applied_input`` (ndarray (N, R)); ``run_trial(u)`` without a law
         stays the plain feedforward trial.
-    reference, output_matrix, sample_time, input_limits, mode, seed, num_inputs, feedback, hold
+    reference, output_matrix, sample_time, input_limits, mode, seed, num_inputs, hold
         As for :class:`AIMOLE`.
+    feedback : bool or None
+        As for :class:`AIMOLE`; ``None`` (the default): ``True`` if
+        :func:`can_apply_feedback` says the plant can apply a law and report what it applied,
+        else ``False`` (a plain ``run_trial(u)`` plant learns feedforward only).
     trials : int
         Number of ``run_trial`` calls.
 
@@ -588,12 +599,14 @@ def learn(
         raise ValueError("plant must have a callable run_trial(u) method")
     if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
         raise ValueError(f"trials must be a positive integer, got {trials!r}")
+    if feedback is None:
+        feedback = can_apply_feedback(plant)
     if feedback and not accepts_feedback(plant):
         raise ValueError("feedback=True needs a plant whose run_trial(u, feedback=law) applies the "
                          f"law; {type(plant).__name__}.run_trial takes no feedback argument")
     learner = AIMOLE(reference, output_matrix, sample_time, input_limits, mode, seed, num_inputs,
                      feedback, hold)
-    result = LearningResult(mode=learner.mode)
+    result = LearningResult(mode=learner.mode, with_feedback=learner.feedback)
     for _ in range(int(trials)):
         u, law = learner.next_input(), learner.feedback_law
         result.phases.append(learner.phase)
@@ -632,9 +645,40 @@ def accepts_feedback(plant) -> bool:
     -------
     bool
     """
+    parameters = _run_trial_parameters(plant)
+    return _names_feedback(parameters) or any(p.kind == p.VAR_KEYWORD for p in parameters.values())
+
+
+def can_apply_feedback(plant) -> bool:
+    """True if the plant can run a trial under a feedback law and tells what it applied.
+
+    Both are needed: ``run_trial`` names a ``feedback`` parameter (a bare ``**kwargs`` may
+    swallow the law unapplied) and the plant has a ``last_applied_input`` attribute (the
+    model must learn from the torques actually applied). :func:`learn`'s default.
+
+    Parameters
+    ----------
+    plant : object
+        The plant :func:`learn` would run.
+
+    Returns
+    -------
+    bool
+        ``False`` also when ``run_trial`` has no signature to inspect.
+    """
+    return _names_feedback(_run_trial_parameters(plant)) and hasattr(plant, "last_applied_input")
+
+
+def _run_trial_parameters(plant) -> Mapping[str, inspect.Parameter]:
+    """``plant.run_trial``'s parameters; none for a builtin without a signature (it cannot be
+    shown to accept a law)."""
     try:
-        parameters = inspect.signature(plant.run_trial).parameters.values()
-    except (TypeError, ValueError):  # a builtin without a signature: cannot be shown to accept it
-        return False
-    return any(p.name == "feedback" and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
-               or p.kind == p.VAR_KEYWORD for p in parameters)
+        return inspect.signature(plant.run_trial).parameters
+    except (TypeError, ValueError):
+        return {}
+
+
+def _names_feedback(parameters: Mapping[str, inspect.Parameter]) -> bool:
+    """Whether a ``feedback`` parameter can be passed by keyword."""
+    named = parameters.get("feedback")
+    return named is not None and named.kind in (named.POSITIONAL_OR_KEYWORD, named.KEYWORD_ONLY)
