@@ -32,9 +32,9 @@ that changes the proposed input in ways the learner does not know (a feedback lo
 own) is refused: the rules take their steps from applied inputs, so such a plant would be
 given the same input trial after trial (see :meth:`AIMOLE.observe`). :func:`learn` uses
 feedback by default whenever the plant can apply a law and tells what it applied
-(:func:`can_apply_feedback`): on the simulated SCARA and the randomised plant family that
-learner ends 10-150 times lower in eps than feedforward alone (docs/BENCHMARKS.md, "The
-default of learn").
+(:func:`can_apply_feedback`): on the simulated SCARA and held-out members of a randomised
+plant family that learner ended better than feedforward alone on 49 of 50 paired runs, its
+median eps on trial 15 30-85 times lower (docs/BENCHMARKS.md, "The default of `learn`").
 """
 
 from __future__ import annotations
