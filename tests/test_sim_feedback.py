@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from aimole_core import FeedbackLaw
+from aimole_core import FeedbackLaw, can_apply_feedback, learn
 from sim_scara import ScaraArm, ScaraParams, reference_motions, tip_jacobian
 from sim_scara.disturbance import Disturbance, heartbeat_pulse
 
@@ -157,8 +157,6 @@ def test_disturbance_parameters_are_validated():
 
 
 def test_learn_runs_the_simulated_arm_with_feedback_by_default():
-    from aimole_core import can_apply_feedback, learn
-
     arm = ScaraArm(seed=2)
     assert can_apply_feedback(arm)
     reference = reference_motions(0.01, 1.0)["reach_and_inject"]
