@@ -649,3 +649,53 @@ def test_recorder_killed_while_it_checkpoints_keeps_every_closed_split(tmp_path)
         "zero torque, the unrecorded trial aborted (recorder gone); trial manager exit 1",
         round(time_to_zero, 3),
         f"bag opens; the {len(kept)} trial(s) completed before the kill")
+
+
+def test_recorder_killed_while_the_arm_is_silent_aborts_naming_the_recorder(tmp_path):
+    """The simulator frozen (SIGSTOP) mid-trial in lockstep, then the recorder killed: the trial
+    manager, waiting for the joint state that answers its command, aborts once the recorder's
+    liveliness lease runs out and names the recorder, not ``robot_timeout`` later as a silent
+    robot. A killed subscriber can hold up the other processes' DDS delivery for seconds, and
+    the operator must see the first cause. ``robot_timeout`` is far longer than the lease, so
+    only the recorder's loss can end the trial within the test's wait."""
+    bag_dir = tmp_path / "bag"
+    planned, robot_timeout = 12, 200.0
+    with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
+        commands = Commands(probe)
+        results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
+        recorder = nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
+        simulator = nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
+        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=planned)
+        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                         references=["workspace_sweep"], trials_per_reference=planned,
+                         duration=2.0, recorder_node="recorder", robot_timeout=robot_timeout)
+        assert probe.spin_until(lambda: _recorded(bag_dir, topics.TRIAL_RESULT) >= 1, 180.0), \
+            nodes.log("recorder")
+        after_trial_0 = len(commands.received)
+        assert probe.spin_until(lambda: len(commands.received) >= after_trial_0 + 30, 60.0), \
+            nodes.log("trial_manager")
+        simulator.send_signal(signal.SIGSTOP)
+        try:
+            killed_at = time.monotonic()
+            recorder.send_signal(signal.SIGKILL)
+            assert recorder.wait(timeout=10.0) == -signal.SIGKILL
+            assert probe.spin_until(lambda: commands.first_zero_after(killed_at) is not None, 30.0), \
+                nodes.log("trial_manager")
+            code = nodes.wait("trial_manager", 30.0)
+        finally:
+            simulator.send_signal(signal.SIGCONT)
+        time_to_zero = commands.first_zero_after(killed_at) - killed_at
+        assert probe.spin_until(lambda: results[-1].aborted, 10.0)
+        log = nodes.log("trial_manager")
+    assert code == 1, log
+    assert "ABORTED: recorder gone" in log and "zero torque commanded" in log, log
+    assert "recorder gone" in results[-1].abort_reason and "robot silent" not in log
+    assert commands.received[-1][1] == [0.0, 0.0]
+    kept = _bag_dir(bag_dir)[topics.TRIAL_RESULT]
+    assert [r.trial_index for r in kept] == list(range(len(kept))) and 1 <= len(kept) < planned
+    assert not any(r.aborted for r in kept)
+    fault_log.record(
+        "12_recorder_killed_robot_silent", "simulator frozen (SIGSTOP) mid-trial (lockstep), then the recorder SIGKILLed",
+        f"trial manager, waiting for the joint state: the recorder's heartbeat lost its liveliness (lease {topics.RECORDER_LEASE_S} s)",
+        f"zero torque, trial aborted (recorder gone, not robot silent: robot_timeout {robot_timeout:.0f} s); trial manager exit 1",
+        round(time_to_zero, 3), f"bag opens; the {len(kept)} trial(s) completed before the kill")

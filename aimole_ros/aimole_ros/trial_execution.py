@@ -88,10 +88,23 @@ class TrialExecution:
     def _on_recorder_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
         self._recorder_alive = info.alive_count
 
+    def _recorder_gone(self) -> bool:
+        return bool(self._recorder_node) and self._recorder_alive == 0
+
     def _raise_if_recorder_gone(self) -> None:
-        if self._recorder_node and self._recorder_alive == 0:
+        if self._recorder_gone():
             raise TrialAborted(f"recorder gone: {self._recorder_node!r} stopped asserting its "
                                f"liveliness on {topics.RECORDER_ALIVE} (killed, or see its log)")
+
+    def _wait_for_robot(self, answered: Callable[[], bool], timeout: float) -> bool:
+        """Spin until ``answered()`` or ``timeout``; return ``answered()``. A recorder lost
+        meanwhile aborts the wait at once: its lease runs out within
+        :data:`~aimole_ros.topics.RECORDER_LEASE_S`, and a robot that stalls at the same time
+        (a killed subscriber can hold up DDS delivery) would otherwise be reported silent only
+        after ``robot_timeout``, under the wrong cause."""
+        answered_in_time = self.spin_until(lambda: answered() or self._recorder_gone(), timeout)
+        self._raise_if_recorder_gone()
+        return answered_in_time
 
     def _recorder_missing(self) -> str | None:
         """What keeps the recorder from being ready, or None once it is alive, subscribes to
@@ -197,13 +210,13 @@ class TrialExecution:
         self._received_states.clear()
         self._received_stamps.clear()
         future = self._reset_client.call_async(Trigger.Request())
-        if not self.spin_until(future.done, self._robot_timeout) or future.result() is None:
+        if not self._wait_for_robot(future.done, self._robot_timeout) or future.result() is None:
             raise TrialAborted(f"robot silent: reset service gave no answer within {self._robot_timeout} s")
         if not future.result().success:
             raise TrialAborted(f"reset refused: {future.result().message}")
         # The reset's joint state may overtake or trail the service answer: take the newest one
         # after a short settle (in lockstep nothing else arrives until the first command).
-        if not self.spin_until(lambda: len(self._received_states) > 0, self._robot_timeout):
+        if not self._wait_for_robot(lambda: len(self._received_states) > 0, self._robot_timeout):
             raise TrialAborted(f"robot silent: no joint state within {self._robot_timeout} s of the reset")
         self.spin_for(max(0.02, 2.0 * self.sample_time))
         return self._received_states[-1]
@@ -309,7 +322,7 @@ class TrialExecution:
             self._command_pub.publish(effort_command_msg(torque))
             applied.append(torque)
             if self._timing == "lockstep":
-                if not self.spin_until(lambda: len(self._received_states) > before, self._robot_timeout):
+                if not self._wait_for_robot(lambda: len(self._received_states) > before, self._robot_timeout):
                     raise TrialAborted(f"robot silent: no joint state for {self._robot_timeout} s "
                                        f"at sample {n + 1}")
                 state = self._received_states[before]
@@ -319,7 +332,7 @@ class TrialExecution:
                     self.executor_.spin_once(timeout_sec=tick - now)
                 self._check_signal()
                 waited = self._stale_limit * self.sample_time  # each tick needs a fresh state
-                if not self.spin_until(lambda: self._take_states() or newest_fresh(self._received_stamps, used_stamp) is not None, waited):
+                if not self._wait_for_robot(lambda: self._take_states() or newest_fresh(self._received_stamps, used_stamp) is not None, waited):
                     raise TrialAborted(stale_reason(n + 1, used_stamp, waited))
                 state, used_stamp = self._received_states[-1], self._received_stamps[-1]
             measured.append(state)
