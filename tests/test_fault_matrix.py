@@ -449,10 +449,13 @@ def test_recorder_out_of_space_stops_the_experiment_and_keeps_the_bag_readable(t
         else:  # a file may not exceed 60 kB: a write during the first trial fails
             recorder = _start_recorder(nodes, bag_dir, file_size_limit=60_000)
         nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
-        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
         nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
                          references=["workspace_sweep"], trials_per_reference=3, duration=2.0,
                          recorder_node="recorder")
+        # the probe hears the trial manager before any trial can run (it waits for the
+        # learner): the abort may come before trial 1, right after trial 0's short lockstep
+        assert probe.spin_until(lambda: commands.subscription.get_publisher_count() > 0, 60.0)
+        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
         assert recorder.wait(timeout=120.0) == 4, nodes.log("recorder")
         assert nodes.wait("trial_manager", 60.0) == 1, nodes.log("trial_manager")
         # the trial manager's last command (zero, also on exit) reaches the probe, which was
@@ -604,7 +607,8 @@ def test_a_non_finite_joint_state_mid_trial_aborts_at_zero_torque(tmp_path):
 def test_recorder_killed_while_it_checkpoints_keeps_every_closed_split(tmp_path):
     """The recorder closes a split every 50 ms (split_period), so a SIGKILL mid-trial lands in or
     next to a checkpoint; its heartbeat's liveliness lease runs out and the trial manager aborts
-    the trial nobody records (the running one, or the next if that ended within the lease).
+    the trial nobody records (the running one, or the next while the learner computes its
+    input, if the running one ended within the lease).
 
     The run plans more trials than the kill ever lets it reach: lockstep trials are short, and
     with only a few planned, all of them could end while this (loaded) test process is still

@@ -12,7 +12,9 @@ trial), a joint outside its range, a tracking error above the reference's excurs
 timing a tick without a joint state newer than the previous tick's within
 ``stale_state_limit`` samples (:mod:`aimole_ros.freshness`), a learner silent for
 ``learner_timeout`` (or gone from the graph), (with ``recorder_node``) a recorder whose
-heartbeat's liveliness lease ran out or (checked before the arm is reset) that does not report
+heartbeat's liveliness lease ran out (checked at every sample and in every wait of a trial: a
+recorder lost while the learner computes the input or while the robot is awaited is named at
+once) or (checked before the arm is reset) that does not report
 its subscriptions matched with this node's and the learner's publishers, or (with
 ``watchdog_node``, checked there too) a watchdog that does not report its watch matched with
 this node's command publisher ends the trial: zero torque is commanded, the reason is logged
@@ -247,6 +249,7 @@ class TrialExecution:
             self._check_signal()
             if not self._active:
                 raise TrialAborted("the trial manager left the active state")
+            self._raise_if_recorder_gone()  # also while the learner computes the input
             check_stop()
 
         try:
