@@ -5,7 +5,12 @@ Learning runs are chaotic (one different step early changes every later trial), 
 medians over a few runs say little. Pairing does better: for every run both files hold (same
 method, plant or family member, reference and seed), the ratio new / base of eps and of the
 needle tip's RMS error on the last trial; printed per run, then the geometric mean and median
-of the ratios, how many runs got better, and each file's median, worst and wild-trial count::
+of the ratios, how many runs got better, and each file's median, worst and wild-trial count.
+
+How sure the comparison is, printed with the geometric mean: its 95 % bootstrap interval
+(percentile method, runs resampled with replacement, ``scipy.stats.bootstrap``) and the
+two-sided sign test of better against worse runs (``scipy.stats.binomtest``). On 20 chaotic
+runs the interval is wide; a change whose interval holds 1 is not shown to help or to harm::
 
     PYTHONPATH=benchmarks python benchmarks/paired_runs.py BASE.json NEW.json [--method aimole]
         [--new-method aimole_feedback]
@@ -22,7 +27,7 @@ from pathlib import Path
 from typing import Dict, List, Mapping, Optional, Sequence
 
 import numpy as np
-from scipy.stats import gmean
+from scipy.stats import binomtest, bootstrap, gmean
 
 from targets import wild_trials
 
@@ -32,6 +37,11 @@ from targets import wild_trials
 SAME_WITHIN = 1e-9
 #: Figures compared (the run's record key and its label).
 FIGURES = (("eps15", "eps@15"), ("tip_rms_mm", "tip RMS mm @15"))
+#: Confidence of the geometric mean's bootstrap interval, resamples drawn, and their seed (the
+#: printed interval is the same on every run of the script).
+CONFIDENCE = 0.95
+RESAMPLES = 10000
+RESAMPLE_SEED = 0
 
 
 def runs_of(data: Mapping, method: Optional[str] = None) -> Dict[str, dict]:
@@ -106,12 +116,32 @@ def paired_ratios(base: Mapping[str, dict], new: Mapping[str, dict], figure: str
 
 def summary(ratios: Mapping[str, float]) -> dict:
     """Geometric mean, median and count of ratios below 1 (better) and above 1 (worse), a ratio
-    within :data:`SAME_WITHIN` of 1 counting as neither (rounding, not a change)."""
+    within :data:`SAME_WITHIN` of 1 counting as neither (rounding, not a change); the geometric
+    mean's bootstrap interval and the sign test's p-value (module notes).
+
+    Returns
+    -------
+    dict
+        ``runs``, ``geometric_mean``, ``median``, ``better``, ``worse``, ``interval`` (low, high;
+        NaN for fewer than two runs) and ``sign_p`` (1 when no run changed).
+    """
     values = list(ratios.values())
+    better = sum(v < 1.0 - SAME_WITHIN for v in values)
+    worse = sum(v > 1.0 + SAME_WITHIN for v in values)
+    logs = np.log(values)
+    if len(values) < 2:
+        interval = (math.nan, math.nan)
+    elif np.ptp(logs) == 0.0:  # every ratio equal: nothing to resample
+        interval = (float(values[0]), float(values[0]))
+    else:
+        low, high = bootstrap((logs,), np.mean, confidence_level=CONFIDENCE, n_resamples=RESAMPLES,
+                              method="percentile", rng=np.random.default_rng(RESAMPLE_SEED)
+                              ).confidence_interval
+        interval = (float(np.exp(low)), float(np.exp(high)))
+    sign_p = binomtest(better, better + worse).pvalue if better + worse else 1.0
     return {"runs": len(values), "geometric_mean": float(gmean(values)),
-            "median": float(np.median(values)),
-            "better": sum(v < 1.0 - SAME_WITHIN for v in values),
-            "worse": sum(v > 1.0 + SAME_WITHIN for v in values)}
+            "median": float(np.median(values)), "better": better, "worse": worse,
+            "interval": interval, "sign_p": float(sign_p)}
 
 
 def wild_count(runs: Mapping[str, dict]) -> int:
@@ -129,9 +159,11 @@ def report(base: Mapping[str, dict], new: Mapping[str, dict]) -> List[str]:
         lines.append(f"{key}: " + "; ".join(cells))
     for figure, label in FIGURES:
         s = summary(ratios[figure])
+        low, high = s["interval"]
         lines.append(f"{label}: {s['runs']} paired runs, new / base geometric mean "
-                     f"{s['geometric_mean']:.2f}, median {s['median']:.2f}, better on "
-                     f"{s['better']}, worse on {s['worse']}")
+                     f"{s['geometric_mean']:.2f} ({CONFIDENCE:.0%} interval {low:.2f}-{high:.2f}), "
+                     f"median {s['median']:.2f}, better on {s['better']}, worse on {s['worse']} "
+                     f"(sign test p {s['sign_p']:.2g})")
     for name, runs in (("base", base), ("new", new)):
         shared = {key: runs[key] for key in ratios[FIGURES[0][0]]}
         values = {figure: [figure_of(r, figure) for r in shared.values()] for figure, _ in FIGURES}

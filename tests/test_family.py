@@ -183,6 +183,24 @@ def test_paired_runs_ratios_known_answers():
     assert lines[-2].endswith("wild trials 1") and lines[-1].endswith("wild trials 0")
 
 
+def test_paired_runs_say_how_sure_the_geometric_mean_is():
+    same = summary({str(k): 0.5 for k in range(10)})
+    assert same["interval"] == (0.5, 0.5)
+    assert same["sign_p"] == pytest.approx(2 * 0.5**10)  # ten of ten better, two-sided
+    rng = np.random.default_rng(5)
+    mixed = {str(k): float(np.exp(rng.normal(0.0, 1.0))) for k in range(20)}
+    s = summary(mixed)
+    low, high = s["interval"]
+    assert low < s["geometric_mean"] < high
+    # the percentile interval of a mean of 20 normal logs: about +-1.96 sd / sqrt(20)
+    logs = np.log(list(mixed.values()))
+    half_width = 1.96 * logs.std(ddof=1) / np.sqrt(20)
+    assert np.log(high) - np.log(low) == pytest.approx(2 * half_width, rel=0.15)
+    assert summary(mixed) == s  # seeded: the same interval on every run
+    assert summary({"a": 1.0, "b": 1.0})["sign_p"] == 1.0  # nothing changed
+    assert np.isnan(summary({"a": 0.5})["interval"][0])
+
+
 def test_paired_runs_count_rounding_as_neither_better_nor_worse():
     s = summary({"a": 1.0 + 2e-16, "b": 1.0 - 2e-15, "c": 0.5, "d": 2.0})
     assert s["runs"] == 4 and s["better"] == 1 and s["worse"] == 1
