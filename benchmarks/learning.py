@@ -403,37 +403,45 @@ def feedback_summary(results: dict, variant_name: str, references) -> str:
     return "\n".join(lines)
 
 
+#: Panels per row when each variant has one reference (the family's members): a grid instead
+#: of one column of 20 panels.
+PANELS_PER_ROW = 4
+
+
 def plot_curves(results: dict, variant_names, methods, references, path: Path) -> None:
-    """All learning curves (log axis), one row per variant, one panel per reference."""
+    """All learning curves (log axis): one row per variant, one panel per reference; with one
+    reference (a family's members) the variants' panels fill rows of :data:`PANELS_PER_ROW`."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     colours = {method: f"C{i}" for i, method in enumerate(METHODS)}  # one colour per method
-    fig, axes = plt.subplots(len(variant_names), len(references),
-                             figsize=(5 * len(references), 3.6 * len(variant_names)),
-                             squeeze=False)
-    for row, variant_name in zip(axes, variant_names):
-        for ax, reference_name in zip(row, references):
-            for method in methods:
-                runs = [r for (m, v, ref, _), r in sorted(results.items())
-                        if m == method and v == variant_name and ref == reference_name]
-                for i, run in enumerate(runs):
-                    eps = run["eps"]
-                    label = LABELS[method] if i == 0 else None
-                    if method == "pd_feedback":
-                        ax.axhline(eps[0], color=colours[method], ls="--", lw=1, label=label)
-                    else:
-                        ax.semilogy(np.arange(1, len(eps) + 1), eps, color=colours[method],
-                                    lw=1, alpha=0.8, label=label, marker=".")
-            ax.axhline(0.2, color="grey", lw=0.5)
-            ax.axhline(0.02, color="grey", lw=0.5)
-            ax.set_yscale("log")
-            ax.set_title(f"{reference_name} ({variant_name})", fontsize=9)
-            ax.set_xlabel("trial")
-            ax.set_ylabel("normalised error eps")
-            ax.grid(True, which="both", alpha=0.3)
+    panels = [(variant, reference) for variant in variant_names for reference in references]
+    columns = len(references) if len(references) > 1 else min(PANELS_PER_ROW, len(panels))
+    rows = -(-len(panels) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(5 * columns, 3.6 * rows), squeeze=False)
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+    for ax, (variant_name, reference_name) in zip(axes.flat, panels):
+        for method in methods:
+            runs = [r for (m, v, ref, _), r in sorted(results.items())
+                    if m == method and v == variant_name and ref == reference_name]
+            for i, run in enumerate(runs):
+                eps = run["eps"]
+                label = LABELS[method] if i == 0 else None
+                if method == "pd_feedback":
+                    ax.axhline(eps[0], color=colours[method], ls="--", lw=1, label=label)
+                else:
+                    ax.semilogy(np.arange(1, len(eps) + 1), eps, color=colours[method],
+                                lw=1, alpha=0.8, label=label, marker=".")
+        ax.axhline(0.2, color="grey", lw=0.5)
+        ax.axhline(0.02, color="grey", lw=0.5)
+        ax.set_yscale("log")
+        ax.set_title(f"{reference_name} ({variant_name})", fontsize=9)
+        ax.set_xlabel("trial")
+        ax.set_ylabel("normalised error eps")
+        ax.grid(True, which="both", alpha=0.3)
     axes[0][0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)

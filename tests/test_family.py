@@ -371,3 +371,21 @@ def test_tables_render():
     lines = verdict_table(groups, "aimole", "AI-MOLE").splitlines()
     assert lines[0] == "| AI-MOLE: target | reach | held-out family | all |"
     assert lines[2].startswith("| 1:") and "PASS" in lines[2] and lines[2].endswith("| FAIL |")
+
+
+def test_a_family_s_learning_curves_fill_a_grid_not_one_column(tmp_path):
+    import matplotlib.image
+
+    from learning import PANELS_PER_ROW, plot_curves
+
+    members = [f"held-out {1000 + k}" for k in range(6)]
+    results = {("aimole", member, "random motion", k): {"eps": [1.0, 0.5, 0.1]}
+               for k, member in enumerate(members)}
+    path = tmp_path / "curves.png"
+    plot_curves(results, members, ["aimole"], ["random motion"], path)
+    height, width = matplotlib.image.imread(path).shape[:2]
+    # 6 panels in rows of 4: two rows of 3.6 in, four columns of 5 in, at 100 dpi
+    assert (height, width) == (720, 5 * PANELS_PER_ROW * 100) and PANELS_PER_ROW == 4
+    fixed = {("aimole", "default", reference, 0): {"eps": [1.0, 0.5]} for reference in ("a", "b", "c")}
+    plot_curves(fixed, ["default"], ["aimole"], ["a", "b", "c"], path)
+    assert matplotlib.image.imread(path).shape[:2] == (360, 1500)  # one row per variant
