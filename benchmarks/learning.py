@@ -560,7 +560,7 @@ def main(argv=None) -> int:
                         help="held-out members of the randomised family (plant_family.py), "
                              "baselines tuned on tuning members only (family_baselines.py)")
     parser.add_argument("--members", type=int, default=10,
-                        help="with --family: held-out members 1000..1000+K-1 (10)")
+                        help="with --family: held-out members 1000..1000+K-1, K <= 40 (10)")
     parser.add_argument("--tuning-members", action="store_true",
                         help="with --family: the tuning members 0..K-1 instead (exploring design "
                              "constants; never report these)")

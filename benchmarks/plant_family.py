@@ -28,8 +28,10 @@ same seed's stream, so a seed always gives the same member. The parameters are d
 seed and never redrawn, so their distribution is exactly the stated one.
 
 The split is fixed: seeds :data:`TUNING_SEEDS` (0-19) are the tuning members, on which design
-constants and baseline gains may be chosen; seeds :data:`HELD_OUT_SEEDS` (1000-1019) are the
-held-out members the benchmark reports on.
+constants and baseline gains may be chosen; seeds :data:`HELD_OUT_SEEDS` (1000-1039) are the
+held-out members the benchmark reports on (its tables use the first 10 or 20; all 40 are there
+to decide between two learners, whose paired comparison 20 members resolve only for large
+effects, ``paired_runs.py``).
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ from sim_scara import HOME_POSE, ScaraParams, forward_kinematics, reference_torq
 #: Tuning members (design constants and baseline gains may be chosen on these only).
 TUNING_SEEDS: tuple = tuple(range(0, 20))
 #: Held-out members (reported on, never tuned on).
-HELD_OUT_SEEDS: tuple = tuple(range(1000, 1020))
+HELD_OUT_SEEDS: tuple = tuple(range(1000, 1040))
 #: Mixed into every seed so the family's streams differ from any other use of the same seed.
 FAMILY_KEY = 10
 SAMPLE_TIME = 0.01
