@@ -30,6 +30,7 @@ import fault_log
 from aimole_ros import topics
 from aimole_ros.bag import Bag
 from aimole_ros.experiment import experiment_environment
+from aimole_ros.rig import NODES
 from aimole_ros.conversions import InputTrajectoryData, input_trajectory_to_msg
 from ros_harness import LOADED_STALE_LIMIT, PARAMETER_FILE, NodeProcesses, Probe
 
@@ -406,7 +407,9 @@ def test_a_second_experiment_in_the_same_domain_refuses_to_start(tmp_path):
                 process.kill()
     assert second.returncode == 4, second_output
     assert "another experiment runs in ROS domain" in second_output
-    assert "/trial_manager" in second_output and "not starting" in second_output
+    # it names what it saw of the first's nodes (under load discovery may show only some)
+    named = [name for name, _ in NODES if f"/{name}" in second_output]
+    assert named and "not starting" in second_output, second_output
     assert not (second_dir / "bag").exists()  # it started no node
     assert not any((second_dir / "logs").iterdir())
     assert first.returncode == 130, first_output

@@ -386,7 +386,8 @@ def main(args: list[str] | None = None) -> None:
         if node is not None:
             if not node.finalized:
                 node.trigger_shutdown()  # commands zero torque if active
-            node.spin_for(0.2)  # let the zero command and the last result go out
+            node.spin_for(0.2)  # let the last callbacks run
+            node.wait_for_delivery()
             node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)
