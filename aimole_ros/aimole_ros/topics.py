@@ -76,6 +76,10 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_QOS.depth
                          liveliness=LivelinessPolicy.AUTOMATIC,
                          liveliness_lease_duration=Duration(seconds=COMMAND_LEASE_S))
 RECORDER_LEASE_S = 1.0
+#: Longest wait for the readers to acknowledge a zero command or an aborted or last trial record
+#: before the node goes on (the watchdog) or exits (the trial manager) [s]: a reliable sample
+#: still unsent when a process exits is lost, and a killed reader never acknowledges.
+ACK_TIMEOUT_S = 1.0
 RECORDER_ALIVE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                                 reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.VOLATILE,

@@ -51,8 +51,6 @@ from aimole_ros.safety import padded_inputs, padded_states
 
 #: How often :meth:`TrialExecution.wait_for_peers` logs what it still waits for [s].
 PEER_WAIT_LOG_S = 10.0
-#: Longest wait on exit for the readers to acknowledge the last command and result [s].
-ACK_TIMEOUT_S = 1.0
 
 
 class IntruderAborted(TrialAborted):
@@ -95,12 +93,12 @@ class TrialExecution:
 
     def wait_for_delivery(self) -> None:
         """Wait until every matched reader has acknowledged the commands and results sent, at
-        most :data:`ACK_TIMEOUT_S` per publisher: a process that exits right after its zero
-        command can otherwise lose it on a loaded machine. A killed reader (a dead recorder)
-        never acknowledges; the wait then ends at the timeout."""
+        most :data:`~aimole_ros.topics.ACK_TIMEOUT_S` per publisher: a process that exits right
+        after its zero command can otherwise lose it on a loaded machine. A killed reader (a
+        dead recorder) never acknowledges; the wait then ends at the timeout."""
         for publisher in (self._command_pub, self._result_pub):
             if publisher in self.publishers:  # not yet destroyed by a cleanup
-                publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+                publisher.wait_for_all_acked(Duration(seconds=topics.ACK_TIMEOUT_S))
 
     def _recorder_gone(self) -> bool:
         return bool(self._recorder_node) and self._recorder_alive == 0

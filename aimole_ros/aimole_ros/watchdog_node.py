@@ -52,8 +52,6 @@ from aimole_ros.matched_publishers import MatchedReport
 from aimole_ros.watchdog import TrialInProgress
 
 NODE_NAME = "watchdog"
-# Longest wait for the readers to acknowledge the zero command and the aborted record [s].
-_ACK_TIMEOUT_S = 1.0
 # How often the graph is read for command publishers that appeared or left [s].
 _REPORT_PERIOD_S = 0.1
 PARAMETERS = (
@@ -162,7 +160,7 @@ class WatchdogNode(Node):
         self._command_pub.publish(effort_command_msg(np.zeros(len(self._trial.joint_names))))
         self._trial.on_command(np.zeros(len(self._trial.joint_names)))
         # Logged once every reader (the arm, the recorder) has it: the log line means "delivered".
-        self._command_pub.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S))
+        self._command_pub.wait_for_all_acked(Duration(seconds=topics.ACK_TIMEOUT_S))
         trial = self._trial.aborted_trial(cause)
         if trial is None:
             self.get_logger().error(f"{cause}; no trial was in progress")
@@ -170,7 +168,7 @@ class WatchdogNode(Node):
         self.get_logger().error(f"{trial.reference_name} trial {trial.trial_index} ABORTED: "
                                 f"{trial.abort_reason}")
         self._result_pub.publish(trial_result_to_msg(trial, self.get_clock().now().to_msg()))
-        self._result_pub.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S))
+        self._result_pub.wait_for_all_acked(Duration(seconds=topics.ACK_TIMEOUT_S))
         self._trial.on_result(trial.reference_name, trial.trial_index)
 
 
