@@ -607,6 +607,28 @@ def test_a_non_finite_joint_state_mid_trial_aborts_at_zero_torque(tmp_path):
         f"bag opens; {len(results) - 1} completed trials and the aborted one, its states finite")
 
 
+def _lockstep_rig_past_trial_0(nodes: NodeProcesses, probe: Probe, commands: Commands,
+                               bag_dir: Path, planned: int, recorder_parameters: dict,
+                               manager_parameters: dict) -> tuple:
+    """Recorder, simulator, learner and a lockstep trial manager on workspace_sweep for
+    ``planned`` trials, returned once trial 0 is in a closed split of the bag (the recorder's
+    checkpoint) and 30 commands of a later trial reached the probe: a fault injected then lands
+    mid-trial. Returns the recorder's and the simulator's processes."""
+    recorder = nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir),
+                                **recorder_parameters)
+    simulator = nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
+    nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=planned)
+    nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
+                     references=["workspace_sweep"], trials_per_reference=planned,
+                     duration=2.0, recorder_node="recorder", **manager_parameters)
+    assert probe.spin_until(lambda: _recorded(bag_dir, topics.TRIAL_RESULT) >= 1, 180.0), \
+        nodes.log("recorder")
+    after_trial_0 = len(commands.received)
+    assert probe.spin_until(lambda: len(commands.received) >= after_trial_0 + 30, 60.0), \
+        nodes.log("trial_manager")
+    return recorder, simulator
+
+
 def test_recorder_killed_while_it_checkpoints_keeps_every_closed_split(tmp_path):
     """The recorder closes a split every 50 ms (split_period), so a SIGKILL mid-trial lands in or
     next to a checkpoint; its heartbeat's liveliness lease runs out and the trial manager aborts
@@ -621,19 +643,8 @@ def test_recorder_killed_while_it_checkpoints_keeps_every_closed_split(tmp_path)
     with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
         commands = Commands(probe)
         results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
-        recorder = nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir),
-                                    split_period=0.05)
-        nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
-        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=planned)
-        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
-                         references=["workspace_sweep"], trials_per_reference=planned,
-                         duration=2.0, recorder_node="recorder")
-        # once trial 0 is in a closed split (the recorder's checkpoint), mid-trial 1 or later
-        assert probe.spin_until(lambda: _recorded(bag_dir, topics.TRIAL_RESULT) >= 1, 180.0), \
-            nodes.log("recorder")
-        after_trial_0 = len(commands.received)
-        assert probe.spin_until(lambda: len(commands.received) >= after_trial_0 + 30, 60.0), \
-            nodes.log("trial_manager")
+        recorder, _ = _lockstep_rig_past_trial_0(nodes, probe, commands, bag_dir, planned,
+                                                 {"split_period": 0.05}, {})
         killed_at = time.monotonic()
         recorder.send_signal(signal.SIGKILL)
         assert recorder.wait(timeout=10.0) == -signal.SIGKILL
@@ -662,25 +673,16 @@ def test_recorder_killed_while_the_arm_is_silent_aborts_naming_the_recorder(tmp_
     """The simulator frozen (SIGSTOP) mid-trial in lockstep, then the recorder killed: the trial
     manager, waiting for the joint state that answers its command, aborts once the recorder's
     liveliness lease runs out and names the recorder, not ``robot_timeout`` later as a silent
-    robot. A killed subscriber can hold up the other processes' DDS delivery for seconds, and
-    the operator must see the first cause. ``robot_timeout`` is far longer than the lease, so
+    robot (joint states once stopped for 2 s after a recorder's kill in CI, why is not known),
+    and the operator must see the first cause. ``robot_timeout`` is far longer than the lease, so
     only the recorder's loss can end the trial within the test's wait."""
     bag_dir = tmp_path / "bag"
     planned, robot_timeout = 12, 200.0
     with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
         commands = Commands(probe)
         results = probe.record(TrialResult, topics.TRIAL_RESULT, topics.RESULT_QOS)
-        recorder = nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
-        simulator = nodes.start_node("scara_sim", "sim_scara.scara_sim_node")
-        nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=planned)
-        nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
-                         references=["workspace_sweep"], trials_per_reference=planned,
-                         duration=2.0, recorder_node="recorder", robot_timeout=robot_timeout)
-        assert probe.spin_until(lambda: _recorded(bag_dir, topics.TRIAL_RESULT) >= 1, 180.0), \
-            nodes.log("recorder")
-        after_trial_0 = len(commands.received)
-        assert probe.spin_until(lambda: len(commands.received) >= after_trial_0 + 30, 60.0), \
-            nodes.log("trial_manager")
+        recorder, simulator = _lockstep_rig_past_trial_0(nodes, probe, commands, bag_dir, planned, {},
+                                                         {"robot_timeout": robot_timeout})
         simulator.send_signal(signal.SIGSTOP)
         try:
             killed_at = time.monotonic()

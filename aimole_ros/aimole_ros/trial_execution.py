@@ -112,8 +112,8 @@ class TrialExecution:
         """Spin until ``answered()`` or ``timeout``; return ``answered()``. A recorder lost
         meanwhile aborts the wait at once: its lease runs out within
         :data:`~aimole_ros.topics.RECORDER_LEASE_S`, and a robot that stalls at the same time
-        (a killed subscriber can hold up DDS delivery) would otherwise be reported silent only
-        after ``robot_timeout``, under the wrong cause."""
+        (joint states once stopped for 2 s after a recorder's kill, why is not known) would
+        otherwise be reported silent only after ``robot_timeout``, under the wrong cause."""
         answered_in_time = self.spin_until(lambda: answered() or self._recorder_gone(), timeout)
         self._raise_if_recorder_gone()
         return answered_in_time
@@ -259,7 +259,7 @@ class TrialExecution:
             self._check_signal()
             if not self._active:
                 raise TrialAborted("the trial manager left the active state")
-            self._raise_if_recorder_gone()  # also while the learner computes the input
+            self._raise_if_recorder_gone()  # before every sample and while the learner computes
             check_stop()
 
         try:
@@ -351,7 +351,6 @@ class TrialExecution:
             measured.append(state)
             self._raise_if_unsafe(n + 1, state, reference.positions[n])
             self._raise_if_intruder()
-            self._raise_if_recorder_gone()
 
     def _take_states(self) -> None:
         """Handle every joint state waiting in the subscription's queue, past the executor: while
