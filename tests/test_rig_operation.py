@@ -189,7 +189,7 @@ def test_the_commands_are_listed_with_their_options():
     top = run_aimole("--help", timeout=60)
     assert top.returncode == 0 and "execute" in top.stdout
     execute = run_aimole("execute", "--help", timeout=60)
-    for option in ("--motion", "--repeat", "--no-sim", "--output"):
+    for option in ("--motion", "--repeat", "--open-loop", "--no-sim", "--output"):
         assert option in execute.stdout
     experiment = run_aimole("experiment", "--help", timeout=60)
     assert "--reference FILE" in experiment.stdout and "--resume RUN" in experiment.stdout
@@ -198,7 +198,7 @@ def test_the_commands_are_listed_with_their_options():
     node = subprocess.run([sys.executable, "-m", "aimole_ros.learned_input_node", "--help"],
                           capture_output=True, text=True, timeout=60)
     assert node.returncode == 0
-    for param in ("input_file", "trials_per_reference", "joint_names"):
+    for param in ("input_file", "feedback_file", "trials_per_reference", "joint_names"):
         assert f"  {param} (" in node.stdout
 
 

@@ -9,6 +9,7 @@ Independent truths: the law written out by hand here (``u = clip(u_ff + clip(-K 
 from __future__ import annotations
 
 import dataclasses
+import re
 import subprocess
 import sys
 
@@ -17,7 +18,7 @@ import pytest
 from aimole_core import FeedbackLaw
 from aimole_msgs.msg import InputTrajectory
 from rosbags.highlevel import AnyReader
-from scara_task import ArmSpec, reference_motions
+from scara_task import ArmSpec, ReferenceFileError, reference_motions
 from sim_scara import ScaraArm, ScaraParams
 from std_msgs.msg import String
 
@@ -25,11 +26,15 @@ from aimole_ros.conversions import (InputTrajectoryData, LearnerConfig, MessageE
                                     input_trajectory_from_msg, input_trajectory_to_msg,
                                     learner_config_from_msg, learner_config_to_msg,
                                     trial_result_from_msg)
+from aimole_ros.execute import execution_settings
 from aimole_ros.experiment import ExperimentSettings, experiment_environment
 from aimole_ros.feedback_streaming import PLAUSIBLE_RESOLUTION, TrialTorques, feedback_refusal
+from aimole_ros.learned import (LAW_SUFFIX, LearnedInput, learned_input, read_learned_input,
+                                read_learned_law, write_learned_input, write_learned_law)
 from aimole_ros.learner_node import learner_config
 from aimole_ros.recorded_experiment import RecordedExperiment
 from aimole_ros.replay import verify_experiment
+from aimole_ros.rig import default_parameter_file
 from aimole_ros.safety import SafetyLimits
 from ros_harness import COUNT, DURATION, JOINTS, SAMPLE_TIME, STATES, TORQUE_LIMITS
 from test_ros_nodes import _run_manager
@@ -432,3 +437,80 @@ def test_verify_reports_trials_the_learner_refuses_instead_of_failing(feedback_r
     (result,) = verify_experiment(experiment)
     assert not result.passed(1e-9)
     assert "trial 4: recorded input has no counterpart in the re-run" in result.problems
+
+
+# -- a motion learned with feedback, kept and executed -------------------------------------
+
+def test_a_learned_law_is_kept_exactly_and_read_back_in_the_arms_joint_order(tmp_path):
+    law = _distinct_law()
+    applied = law.feedforward + 0.25  # what the trial applied: feedforward plus the corrections
+    write_learned_input(LearnedInput("motion", 4, SAMPLE_TIME, JOINTS, applied, law, STATES), tmp_path)
+    np.testing.assert_array_equal(read_learned_input(tmp_path / "motion.csv", JOINTS).inputs, applied)
+    path = tmp_path / f"motion{LAW_SUFFIX}"
+    read, states = read_learned_law(path, JOINTS, SAMPLE_TIME)
+    assert states == STATES
+    for name in ("gains", "states", "feedforward", "correction_limit"):
+        np.testing.assert_array_equal(getattr(read, name), getattr(law, name))
+    swapped, _ = read_learned_law(path, JOINTS[::-1], SAMPLE_TIME)
+    np.testing.assert_array_equal(swapped.gains, law.gains[:, ::-1, :])
+    np.testing.assert_array_equal(swapped.feedforward, law.feedforward[:, ::-1])
+    np.testing.assert_array_equal(swapped.correction_limit, law.correction_limit[::-1])
+    unbounded = dataclasses.replace(law, correction_limit=None)
+    write_learned_law(LearnedInput("free", 0, SAMPLE_TIME, JOINTS, applied, unbounded, STATES),
+                      tmp_path / "free.npz")
+    assert read_learned_law(tmp_path / "free.npz", JOINTS, SAMPLE_TIME)[0].correction_limit is None
+
+
+@pytest.mark.parametrize("spoil, message", [
+    (lambda path: path.write_text("t,joint1_torque\n"), "not a feedback law file"),
+    (lambda path: np.savez(path, gains=np.zeros((3, 2, 4))), "arrays ['gains'], expected"),
+])
+def test_a_file_that_is_not_a_learned_law_is_refused_naming_it(tmp_path, spoil, message):
+    path = tmp_path / f"motion{LAW_SUFFIX}"
+    spoil(path)
+    with pytest.raises(ReferenceFileError, match=re.escape(message)) as refused:
+        read_learned_law(path, JOINTS, SAMPLE_TIME)
+    assert path.name in str(refused.value)
+
+
+def test_a_learned_law_for_other_joints_or_another_sample_time_is_refused(tmp_path):
+    law = _distinct_law()
+    path = tmp_path / "law.npz"
+    write_learned_law(LearnedInput("motion", 0, SAMPLE_TIME, JOINTS, law.feedforward, law, STATES), path)
+    with pytest.raises(ReferenceFileError, match=r"inputs \['joint1', 'joint2'\], the arm's joints"):
+        read_learned_law(path, ("joint1", "joint3"), SAMPLE_TIME)
+    with pytest.raises(ReferenceFileError, match="sample time 0.01 s, the learned input's 0.005 s"):
+        read_learned_law(path, JOINTS, 0.005)
+
+
+@pytest.mark.timeout(600)
+def test_execute_plays_a_motion_learned_with_feedback_with_its_law(feedback_run, tmp_path):
+    """``aimole execute`` sends the best trial's law with its feedforward, and the trial manager
+    applies it at every state the execution measures; ``--open-loop`` would send the applied
+    torques of the learned trial instead."""
+    run_dir, completed = feedback_run
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    record = RecordedExperiment.from_bag(run_dir / "bag").references["reach_and_inject"]
+    best = learned_input(record, JOINTS)
+    # 3 of the 5 trials ran a law, and the law's trials track best (measured on this run)
+    assert best.feedback is not None, best.trial_index
+    kept, _ = read_learned_law(run_dir / "learned" / f"reach_and_inject{LAW_SUFFIX}", JOINTS,
+                               best.sample_time)
+    np.testing.assert_array_equal(kept.gains, best.feedback.gains)
+    parameter_file = default_parameter_file()
+    open_loop = execution_settings(run_dir, "reach_and_inject", 1, parameter_file, open_loop=True)
+    assert "feedback_file" not in open_loop.extra_parameters["learned_input"]
+    execution = tmp_path / "execution"
+    done = subprocess.run(
+        [sys.executable, "-m", "aimole_ros.cli", "execute", str(run_dir), "--motion",
+         "reach_and_inject", "--output", str(execution)],
+        env=experiment_environment(), capture_output=True, text=True, timeout=280)
+    assert done.returncode == 0, done.stdout + done.stderr
+    played = RecordedExperiment.from_bag(execution / "bag").references["reach_and_inject"]
+    (sent,), (trial,) = played.inputs, played.trials
+    assert not trial.aborted
+    np.testing.assert_array_equal(sent.inputs, best.feedback.feedforward)
+    np.testing.assert_array_equal(sent.feedback.gains, best.feedback.gains)
+    np.testing.assert_allclose(trial.inputs, _by_hand(kept, np.array(trial.states), TORQUE_LIMITS),
+                               rtol=0, atol=1e-12)
+    assert np.abs(np.array(trial.inputs) - kept.feedforward).max() > 1e-3  # the law corrected

@@ -4,9 +4,11 @@ The input is the run folder's ``learned/<motion>.csv`` (:mod:`aimole_ros.learned
 motion the run's own (its ``references/<motion>.csv``, or the built-in motion of that name and
 length). It runs as ``aimole experiment`` does, with the same trial manager and its safety
 checks, the recorder and (unless ``--no-sim``) the simulator, but the ``learned_input`` node in
-place of the learner: it answers every trial with the same input. Each repetition
-(``--repeat``) is a trial of the new run folder, and its needle-tip error is printed as it
-happens.
+place of the learner: it answers every trial with the same input. A motion learned with a
+feedback law (``learned/<motion>.feedback.npz``) is played with that law, corrected at every
+state measured (``--open-loop``: the torques the learned trial applied, as they were). Each
+repetition (``--repeat``) is a trial of the new run folder, and its needle-tip error is printed
+as it happens.
 """
 
 from __future__ import annotations
@@ -19,14 +21,14 @@ from scara_task import JOINT_NAMES, REFERENCE_NAMES, ReferenceFileError
 from aimole_ros import motion_files
 from aimole_ros.experiment import run_experiment
 from aimole_ros.rig import NODES, ExperimentSettings, default_parameter_file
-from aimole_ros.learned import LEARNED_DIR, read_learned_input
+from aimole_ros.learned import LAW_SUFFIX, LEARNED_DIR, read_learned_input, read_learned_law
 
 #: The node that stands in for the learner: (name, module).
 LEARNED_INPUT_NODE = ("learned_input", "aimole_ros.learned_input_node")
 
 
 def execution_settings(run_dir: Path, motion: str, repeat: int, parameter_file: Path,
-                       with_simulator: bool = True) -> ExperimentSettings:
+                       with_simulator: bool = True, open_loop: bool = False) -> ExperimentSettings:
     """What ``aimole execute`` runs: checked like an experiment, before anything starts.
 
     Parameters
@@ -41,6 +43,8 @@ def execution_settings(run_dir: Path, motion: str, repeat: int, parameter_file: 
         Node parameter file.
     with_simulator : bool
         Start the simulator (False: a real arm answers).
+    open_loop : bool
+        Play the applied torques even if the motion was learned with a feedback law.
 
     Returns
     -------
@@ -79,6 +83,12 @@ def execution_settings(run_dir: Path, motion: str, repeat: int, parameter_file: 
                                   parameter_file=parameter_file, sample_time=learned.sample_time,
                                   serve=False)
     parameters = {"input_file": str(path.resolve()), "trials_per_reference": str(repeat)}
+    law_path = path.with_name(f"{motion}{LAW_SUFFIX}")
+    if law_path.is_file() and not open_loop:
+        law, _ = read_learned_law(law_path, joints, learned.sample_time)  # refused here, not in a node
+        if law.num_samples != samples:
+            raise ValueError(f"{law_path.name} has {law.num_samples} samples, {path.name} {samples}")
+        parameters["feedback_file"] = str(law_path.resolve())
     lengths = motion_files.node_parameters(parameter_file, "learner").get("link_lengths")
     if lengths:
         parameters["link_lengths"] = "[" + ",".join(repr(float(v)) for v in lengths) + "]"
@@ -96,6 +106,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("run", type=Path, help="run folder that learned the motion")
     parser.add_argument("--motion", required=True, help="motion name (learned/<motion>.csv)")
     parser.add_argument("--repeat", type=int, default=1, help="how many times to play it")
+    parser.add_argument("--open-loop", action="store_true",
+                        help="play the torques the learned trial applied, without its feedback "
+                        "law (if it had one)")
     parser.add_argument("--no-sim", action="store_true",
                         help="do not start the simulator: a real arm answers")
     parser.add_argument("--timing", choices=("lockstep", "realtime"), default="lockstep",
@@ -116,7 +129,7 @@ def _run_from_arguments(arguments: argparse.Namespace) -> int:
         raise SystemExit(f"aimole execute: no parameter file {parameter_file}")
     try:
         settings = execution_settings(arguments.run, arguments.motion, arguments.repeat,
-                                      parameter_file, not arguments.no_sim)
+                                      parameter_file, not arguments.no_sim, arguments.open_loop)
         settings.timing = arguments.timing
         settings.output = arguments.output or settings.output
         return run_experiment(settings)

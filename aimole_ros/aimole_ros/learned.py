@@ -6,6 +6,13 @@ On a run that improves monotonically it is the last trial's. The file has the he
 ``t,<joint>_torque,...`` and one row per input sample: ``t = n * sample_time`` [s], the time
 from which sample ``n`` is applied, and one torque per joint [N m], written with full precision
 so that reading it back gives the recorded input bit for bit.
+
+A trial that ran with a feedback law (``aimole experiment --feedback``) applied
+``u_ff + clip(-K_n (x - x_pred))`` at the states it measured: the file keeps those applied
+torques (an open-loop replay of them reproduces the trial only where no disturbance differs), and
+``learned/<motion>.feedback.npz`` keeps the law itself (feedforward, gains, predicted states,
+correction limit, input and state names; :func:`write_learned_law`), which ``aimole execute``
+plays by default.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+from aimole_core import FeedbackLaw
 from aimole_core.metrics import error_norm
 from scara_task import ReferenceFileError, read_csv_rows, uniform_sample_time
 
@@ -24,6 +32,8 @@ from aimole_ros.report import measured_outputs
 
 #: Folder of a run folder with one learned input per motion.
 LEARNED_DIR = "learned"
+#: File name ending of a motion's learned feedback law, beside its ``<motion>.csv``.
+LAW_SUFFIX = ".feedback.npz"
 _SUFFIX = "_torque"
 
 
@@ -42,7 +52,11 @@ class LearnedInput:
     joint_names : tuple of str
         One per column of ``inputs``.
     inputs : ndarray, shape (N, J)
-        Torques [N m].
+        Torques [N m]: those the trial applied.
+    feedback : aimole_core.FeedbackLaw or None
+        The feedback law the trial ran with (None: it ran open loop).
+    state_names : tuple of str
+        Names of the law's state variables (empty without a law).
     """
 
     name: str
@@ -50,6 +64,8 @@ class LearnedInput:
     sample_time: float
     joint_names: tuple[str, ...]
     inputs: np.ndarray
+    feedback: FeedbackLaw | None = None
+    state_names: tuple[str, ...] = ()
 
 
 def learned_input(record: ReferenceRecord, joint_names: tuple[str, ...]) -> LearnedInput | None:
@@ -67,8 +83,12 @@ def learned_input(record: ReferenceRecord, joint_names: tuple[str, ...]) -> Lear
     errors = [error_norm(record.reference.positions, measured_outputs(trial, joint_names))
               for trial in record.completed_trials]
     best = record.completed_trials[len(errors) - 1 - int(np.argmin(errors[::-1]))]
+    # the input sent for that trial (the last one, should a resumed run have sent it again)
+    sent = next((data for data in reversed(record.inputs) if data.trial_index == best.trial_index),
+                None)
+    law = None if sent is None else sent.feedback
     return LearnedInput(record.name, best.trial_index, best.sample_time, tuple(best.input_names),
-                        np.array(best.inputs))
+                        np.array(best.inputs), law, sent.state_names if law is not None else ())
 
 
 def write_learned_input(learned: LearnedInput, folder: str | os.PathLike[str]) -> Path:
@@ -87,7 +107,27 @@ def write_learned_input(learned: LearnedInput, folder: str | os.PathLike[str]) -
     rows = [",".join([repr(n * learned.sample_time)] + [repr(float(v)) for v in row])
             for n, row in enumerate(learned.inputs)]
     path.write_text("\n".join([header, *rows]) + "\n", encoding="utf-8")
+    if learned.feedback is not None:
+        write_learned_law(learned, path.with_name(f"{learned.name}{LAW_SUFFIX}"))
     return path
+
+
+def write_learned_law(learned: LearnedInput, path: str | os.PathLike[str]) -> None:
+    """Write the feedback law of ``learned`` to an ``.npz`` file (exact values, no pickles).
+
+    Parameters
+    ----------
+    learned : LearnedInput
+        With a feedback law.
+    path : str or os.PathLike
+        The file (``learned/<motion>.feedback.npz``).
+    """
+    law = learned.feedback
+    limit = np.empty(0) if law.correction_limit is None else law.correction_limit
+    with open(path, "wb") as file:  # a file object: np.savez would append ".npz" to a name
+        np.savez(file, feedforward=law.feedforward, gains=law.gains, states=law.states,
+                 correction_limit=limit, sample_time=np.float64(learned.sample_time),
+                 input_names=np.array(learned.joint_names), state_names=np.array(learned.state_names))
 
 
 def write_learned_inputs(experiment: RecordedExperiment,
@@ -150,3 +190,60 @@ def read_learned_input(path: str | os.PathLike[str],
     sample_time = uniform_sample_time(path, rows[:, 0], lines)
     inputs = rows[:, [header.index(column) for column in wanted]]
     return LearnedInput(path.stem, -1, sample_time, tuple(joint_names), inputs)
+
+
+def read_learned_law(path: str | os.PathLike[str], joint_names: Sequence[str],
+                     sample_time: float) -> tuple[FeedbackLaw, tuple[str, ...]]:
+    """Read a learned feedback law, its inputs in the order of ``joint_names``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        ``learned/<motion>.feedback.npz`` (:func:`write_learned_law`).
+    joint_names : sequence of str
+        The arm's joints; the law must have one input for each.
+    sample_time : float
+        The learned input's sample time [s]; the law's must equal it.
+
+    Returns
+    -------
+    law : aimole_core.FeedbackLaw
+        Without input limits (the node that applies it adds its own).
+    state_names : tuple of str
+        Names of its state variables, in the order of the gains' columns.
+
+    Raises
+    ------
+    ReferenceFileError
+        If the file is not such a law or does not fit the joints or the sample time.
+    """
+    path = Path(path)
+    keys = {"feedforward", "gains", "states", "correction_limit", "sample_time", "input_names",
+            "state_names"}
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {key: data[key] for key in data.files}
+    except (OSError, ValueError) as error:
+        raise ReferenceFileError(path, None, f"not a feedback law file ({error})") from None
+    if set(arrays) != keys:
+        raise ReferenceFileError(path, None, f"arrays {sorted(arrays)}, expected {sorted(keys)}")
+    names = [str(name) for name in arrays["input_names"]]
+    states = tuple(str(name) for name in arrays["state_names"])
+    if sorted(names) != sorted(joint_names):
+        raise ReferenceFileError(path, None, f"inputs {names}, the arm's joints are "
+                                 f"{list(joint_names)}")
+    if float(arrays["sample_time"]) != float(sample_time):
+        raise ReferenceFileError(path, None, f"sample time {float(arrays['sample_time'])} s, the "
+                                 f"learned input's {sample_time} s")
+    order = [names.index(joint) for joint in joint_names]
+    limit = arrays["correction_limit"]
+    try:
+        law = FeedbackLaw(arrays["gains"][:, order, :], arrays["states"],
+                          arrays["feedforward"][:, order],
+                          correction_limit=limit[order] if limit.size else None)
+    except (ValueError, IndexError) as error:
+        raise ReferenceFileError(path, None, str(error)) from None
+    if len(states) != law.states.shape[1]:
+        raise ReferenceFileError(path, None, f"{len(states)} state names for the law's "
+                                 f"{law.states.shape[1]} states")
+    return law, states

@@ -2,7 +2,10 @@
 learner does, but without learning.
 
 It reads ``input_file`` (``learned/<motion>.csv``, :mod:`aimole_ros.learned`; the motion is the
-file's stem) and, on the topics of the learner (:mod:`aimole_ros.topics`):
+file's stem), and with ``feedback_file`` set (``learned/<motion>.feedback.npz``) sends that
+feedback law's feedforward with the law instead of the file's torques, so that the trial manager
+applies the law at every state it measures. On the topics of the learner
+(:mod:`aimole_ros.topics`) it
 
 * on ``/aimole/reference`` for that motion (same samples and sample time, else it logs an error
   and sends nothing), publishes the input as ``/aimole/input_trajectory`` for trial 0;
@@ -26,7 +29,7 @@ from aimole_ros import topics
 from aimole_ros.conversions import (PHASE_CODES, InputTrajectoryData, MessageError,
                                     joint_state_names, input_trajectory_to_msg,
                                     reference_from_msg, trial_result_from_msg)
-from aimole_ros.learned import read_learned_input
+from aimole_ros.learned import read_learned_input, read_learned_law
 from aimole_ros.learner_node import check_trial
 from aimole_ros.node_main import run_node
 from aimole_ros.parameters import Param, declare_parameters
@@ -37,6 +40,8 @@ NODE_NAME = "learned_input"
 MODE = "learned"
 PARAMETERS = (
     Param("input_file", "", "learned input to play (learned/<motion>.csv)"),
+    Param("feedback_file", "", "its feedback law (learned/<motion>.feedback.npz), applied at "
+          "every measured state; empty: the input file's torques open loop"),
     Param("joint_names", list(JOINT_NAMES), "joints (inputs and outputs)",
           kind=Parameter.Type.STRING_ARRAY),
     Param("link_lengths", None, "link lengths [m] for the needle-tip error; unset: the task's "
@@ -58,6 +63,13 @@ class LearnedInputNode(Node):
         self._joint_names = tuple(values["joint_names"])
         self._state_names = tuple(joint_state_names(self._joint_names))
         self._learned = read_learned_input(values["input_file"], self._joint_names)
+        self._law, self._law_states = None, ()
+        if values["feedback_file"]:
+            self._law, self._law_states = read_learned_law(
+                values["feedback_file"], self._joint_names, self._learned.sample_time)
+            if self._law.num_samples != self._learned.inputs.shape[0]:
+                raise ValueError(f"{values['feedback_file']} has {self._law.num_samples} samples, "
+                                 f"{values['input_file']} {self._learned.inputs.shape[0]}")
         lengths = values["link_lengths"]
         self._arm = ArmSpec(link_lengths=tuple(lengths)) if lengths else ArmSpec()
         self._trials = int(values["trials_per_reference"])
@@ -75,7 +87,8 @@ class LearnedInputNode(Node):
                                  topics.RESULT_QOS)
         self.get_logger().info(f"playing {values['input_file']} ({self._learned.inputs.shape[0]} "
                                f"samples at {self._learned.sample_time} s) for {self._trials} "
-                               "trials")
+                               "trials" + (f", with the feedback law of {values['feedback_file']}"
+                                           if self._law is not None else ", open loop"))
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         try:
@@ -121,9 +134,10 @@ class LearnedInputNode(Node):
             self._publish_input(self._next_index)
 
     def _publish_input(self, trial_index: int) -> None:
+        inputs = self._learned.inputs if self._law is None else self._law.feedforward
         data = InputTrajectoryData(trial_index, self._reference.name, self._joint_names,
-                                   self._learned.sample_time, self._learned.inputs, MODE,
-                                   PHASE_CODES["done"])
+                                   self._learned.sample_time, inputs, MODE, PHASE_CODES["done"],
+                                   self._law, self._law_states)
         msg = input_trajectory_to_msg(data, self.get_clock().now().to_msg())
         msg.header.frame_id = self._experiment_id
         self._input_pub.publish(msg)
