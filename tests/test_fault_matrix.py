@@ -94,15 +94,17 @@ def _tolerant_parameter_file(run_dir: Path) -> Path:
 
 
 def _start_realtime_rig(nodes: NodeProcesses, bag_dir: Path, watchdog: bool = False,
-                        stale_state_limit: int = LOADED_STALE_LIMIT, duration: float = 2.0) -> tuple:
-    """Recorder, realtime simulator, learner, optionally the watchdog, and a trial manager
-    running 3 realtime trials of workspace_sweep (``duration`` s), started directly as the
-    launch file does; returns the (simulator, learner) processes."""
+                        stale_state_limit: int = LOADED_STALE_LIMIT, duration: float = 2.0,
+                        **watchdog_parameters: float) -> tuple:
+    """Recorder, realtime simulator, learner, optionally the watchdog (with
+    ``watchdog_parameters``), and a trial manager running 3 realtime trials of workspace_sweep
+    (``duration`` s), started directly as the launch file does; returns the (simulator,
+    learner) processes."""
     nodes.start_node("recorder", "aimole_ros.recorder_node", bag_dir=str(bag_dir))
     sim = nodes.start_node("scara_sim", "sim_scara.scara_sim_node", mode="realtime")
     learner = nodes.start_node("learner", "aimole_ros.learner_node", trials_per_reference=3)
     if watchdog:
-        nodes.start_node("watchdog", "aimole_ros.watchdog_node")
+        nodes.start_node("watchdog", "aimole_ros.watchdog_node", **watchdog_parameters)
     nodes.start_node("trial_manager", "aimole_ros.trial_manager_node",
                      references=["workspace_sweep"], trials_per_reference=3, duration=duration,
                      timing="realtime", recorder_node="recorder",
@@ -232,6 +234,49 @@ def test_simulator_killed_mid_trial_realtime_aborts_on_the_stale_state(tmp_path)
         "zero torque, trial published as aborted (stale joint state); trial manager exit 1",
         round(time_to_zero, 3),
         f"bag opens; {len(results) - 1} completed trials and the aborted one ({applied} samples)")
+
+
+def test_a_trial_manager_stalled_mid_trial_records_the_trial_itself(tmp_path):
+    """The trial manager frozen (SIGSTOP) past the watchdog's liveliness lease, as a loaded
+    machine once held one for a second: the watchdog commands zero at once but, the trial
+    manager running again before its ``record_grace`` ends, writes no second record of the
+    trial (the grace is long here so that the test resumes on the event, not on a time)."""
+    bag_dir = tmp_path / "bag"
+    with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
+        commands = Commands(probe)
+        _start_realtime_rig(nodes, bag_dir, watchdog=True, duration=4.0, record_grace=120.0)
+        assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
+        manager = nodes.processes["trial_manager"]
+        stopped_at = time.monotonic()
+        manager.send_signal(signal.SIGSTOP)
+        try:
+            assert probe.spin_until(lambda: commands.first_zero_after(stopped_at) is not None, 30.0), \
+                nodes.log("watchdog")
+            assert probe.spin_until(lambda: "records it within" in nodes.log("watchdog"), 30.0), \
+                nodes.log("watchdog")
+        finally:
+            manager.send_signal(signal.SIGCONT)
+        time_to_zero = commands.first_zero_after(stopped_at) - stopped_at
+        assert probe.spin_until(lambda: "recorded by its streamer" in nodes.log("watchdog"), 120.0), \
+            nodes.log("watchdog")
+        assert nodes.wait("trial_manager", 120.0) in (0, 1), nodes.log("trial_manager")
+        nodes.processes["recorder"].send_signal(signal.SIGINT)
+        assert nodes.wait("recorder", 30.0) == 0
+    assert "ABORTED" not in nodes.log("watchdog")
+    results = _bag_dir(bag_dir)[topics.TRIAL_RESULT]
+    indices = [r.trial_index for r in results]
+    assert indices == list(range(len(indices))), indices  # one record per trial: the manager's
+    assert not any("torque streamer lost" in r.abort_reason for r in results)
+    fault_log.record(
+        "13_trial_manager_stalled", "trial manager frozen (SIGSTOP) mid-trial past the watchdog's "
+        "lease, then resumed (realtime)",
+        "watchdog: DDS liveliness of the command publisher lost (lease 0.5 s)",
+        "watchdog commands zero torque; the trial manager records the trial itself on resuming, "
+        "the watchdog writes no second record",
+        round(time_to_zero, 3),
+        f"bag opens; {len(results)} trial records, one per trial"
+        + (f" (trial {results[-1].trial_index} aborted by the trial manager)"
+           if results[-1].aborted else ""))
 
 
 def test_foreign_publisher_on_the_command_topic_aborts_the_trial_naming_it(tmp_path):

@@ -152,7 +152,7 @@ def run_experiment(settings: ExperimentSettings, console: Console | None = None)
     except NodeFailed as error:
         failure = (str(error), 1)
         if rig.nodes.processes["trial_manager"].returncode not in (None, 0, 1):
-            # a dead streamer: the watchdog's zero torque and aborted record come within its lease
+            # a dead streamer: the watchdog's zero comes within its lease, its record one more later
             deadline = time.monotonic() + _WATCHDOG_WAIT_S
             while not progress.aborts and not rig.interrupted and time.monotonic() < deadline:
                 rig.executor.spin_once(timeout_sec=0.1)

@@ -11,7 +11,10 @@ watchdog
 1. publishes zero torque on ``/effort_controller/commands``;
 2. publishes the cut trial on ``/aimole/trial_result`` as aborted (what was applied and measured
    up to the death, padded as the trial manager pads an aborted trial), so the recorder keeps
-   it and the learner does not learn from it;
+   it and the learner does not learn from it. This record waits ``record_grace`` seconds (by
+   default the lease), and is left out when the trial's own result arrives meanwhile, and while
+   the streamer's liveliness is back: a streamer that only stalled (a loaded machine once held
+   one for a second) records its trial itself;
 3. logs the reason.
 
 It follows ``/aimole/input_trajectory``, ``/joint_states`` and ``/aimole/trial_result`` to know
@@ -62,6 +65,8 @@ PARAMETERS = (
     Param("liveliness_lease", 0.5, "longest silence of the torque streamer's DDS liveliness "
           f"before it counts as dead [s] (at least its offer, {topics.COMMAND_LEASE_S} s)",
           topics.COMMAND_LEASE_S, 60.0),
+    Param("record_grace", 0.0, "how long after a loss to wait for the trial's own record before "
+          "publishing the watchdog's [s]; 0: the liveliness lease", 0.0, 600.0),
 )
 
 
@@ -96,7 +101,13 @@ class WatchdogNode(Node):
                                                   topics.COMMAND_QOS)
         self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT,
                                                  topics.RESULT_QOS)
-        qos = watch_qos(float(values["liveliness_lease"]))
+        self._lease_s = float(values["liveliness_lease"])
+        self._grace_s = float(values["record_grace"]) or self._lease_s
+        self._alive = 0  # command publishers alive, as the last liveliness event counted them
+        self._record_timer = None  # armed while a cut trial's record waits (_record_cut_trial)
+        self._alive_when_lost = 0
+        self._cause = ""
+        qos = watch_qos(self._lease_s)
         watch = self.create_subscription(
             Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command, qos,
             event_callbacks=SubscriptionEventCallbacks(liveliness=self._on_liveliness,
@@ -139,8 +150,13 @@ class WatchdogNode(Node):
 
     def _on_result(self, msg: TrialResult) -> None:
         self._trial.on_result(msg.reference_name, msg.trial_index)
+        if self._record_timer is not None and self._trial.aborted_trial("") is None:
+            self._stop_waiting()
+            self.get_logger().info(f"{msg.reference_name} trial {msg.trial_index} recorded by "
+                                   "its streamer: the watchdog writes no record")
 
     def _on_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
+        self._alive = info.alive_count
         if info.alive_count_change < 0 or info.not_alive_count_change > 0:
             self._publisher_lost(f"liveliness: {info.alive_count} alive, {info.not_alive_count} not")
 
@@ -161,9 +177,28 @@ class WatchdogNode(Node):
         self._trial.on_command(np.zeros(len(self._trial.joint_names)))
         # Logged once every reader (the arm, the recorder) has it: the log line means "delivered".
         self._command_pub.wait_for_all_acked(Duration(seconds=topics.ACK_TIMEOUT_S))
-        trial = self._trial.aborted_trial(cause)
-        if trial is None:
+        self._cause = cause
+        self._alive_when_lost = self._alive
+        if self._trial.aborted_trial(cause) is None:
             self.get_logger().error(f"{cause}; no trial was in progress")
+            return
+        self.get_logger().warning(f"{cause}; the trial's record follows unless its streamer "
+                                  f"records it within {self._grace_s} s")
+        if self._record_timer is None:
+            self._record_timer = self.create_timer(self._grace_s, self._record_cut_trial)
+
+    def _stop_waiting(self) -> None:
+        self.destroy_timer(self._record_timer)
+        self._record_timer = None
+
+    def _record_cut_trial(self) -> None:
+        """Publish the cut trial's aborted record ``record_grace`` after the loss, unless the
+        streamer's liveliness is back (it owns its trial: checked again after each grace)."""
+        if self._alive > self._alive_when_lost:
+            return  # it owns its trial; should it be lost again, the wait goes on
+        self._stop_waiting()
+        trial = self._trial.aborted_trial(self._cause)
+        if trial is None:
             return
         self.get_logger().error(f"{trial.reference_name} trial {trial.trial_index} ABORTED: "
                                 f"{trial.abort_reason}")

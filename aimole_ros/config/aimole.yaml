@@ -47,6 +47,7 @@ watchdog:
   ros__parameters:
     joint_names: [joint1, joint2]
     liveliness_lease: 0.5          # s; the trial manager's command publisher offers 0.2 s
+    record_grace: 0.0              # s to wait for a cut trial's own record; 0 = the lease
 
 scara_sim:
   ros__parameters:
