@@ -75,7 +75,12 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_QOS.depth
                          durability=DurabilityPolicy.VOLATILE,
                          liveliness=LivelinessPolicy.AUTOMATIC,
                          liveliness_lease_duration=Duration(seconds=COMMAND_LEASE_S))
-RECORDER_LEASE_S = 1.0
+#: Lease of the recorder's heartbeat [s]. A live process's DDS was seen silent for 1.0-1.1 s
+#: (a trial manager twice, a recorder once, on a machine without load too); that matches the
+#: 1 s health-check timeout of Fast DDS's shared-memory ports, the transport rmw_fastrtps uses
+#: with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, though the cause is not shown. A 1 s
+#: lease aborted an experiment on such a silence; this one is three times the longest seen.
+RECORDER_LEASE_S = 3.0
 #: Longest wait for the readers to acknowledge a zero command or an aborted or last trial record
 #: before the node goes on (the watchdog) or exits (the trial manager) [s]: a reliable sample
 #: still unsent when a process exits is lost, and a killed reader never acknowledges.
