@@ -236,11 +236,12 @@ def test_simulator_killed_mid_trial_realtime_aborts_on_the_stale_state(tmp_path)
         f"bag opens; {len(results) - 1} completed trials and the aborted one ({applied} samples)")
 
 
-def test_a_trial_manager_stalled_mid_trial_records_the_trial_itself(tmp_path):
+def test_a_trial_manager_stalled_mid_trial_aborts_the_trial_the_watchdog_zeroed(tmp_path):
     """The trial manager frozen (SIGSTOP) past the watchdog's liveliness lease, as a loaded
-    machine once held one for a second: the watchdog commands zero at once but, the trial
-    manager running again before its ``record_grace`` ends, writes no second record of the
-    trial (the grace is long here so that the test resumes on the event, not on a time)."""
+    machine once held one for a second: the watchdog commands zero at once and says so; the
+    trial manager, running again, aborts the trial (the arm did not get its torques) and records
+    it itself, before the watchdog's ``record_grace`` ends, so the watchdog writes no second
+    record (the grace is long here so that the test resumes on the event, not on a time)."""
     bag_dir = tmp_path / "bag"
     with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
         commands = Commands(probe)
@@ -259,24 +260,26 @@ def test_a_trial_manager_stalled_mid_trial_records_the_trial_itself(tmp_path):
         time_to_zero = commands.first_zero_after(stopped_at) - stopped_at
         assert probe.spin_until(lambda: "recorded by its streamer" in nodes.log("watchdog"), 120.0), \
             nodes.log("watchdog")
-        assert nodes.wait("trial_manager", 120.0) in (0, 1), nodes.log("trial_manager")
+        assert nodes.wait("trial_manager", 120.0) == 1, nodes.log("trial_manager")
         nodes.processes["recorder"].send_signal(signal.SIGINT)
         assert nodes.wait("recorder", 30.0) == 0
     assert "ABORTED" not in nodes.log("watchdog")
+    assert "ABORTED: watchdog commanded zero torque mid-trial" in nodes.log("trial_manager")
     results = _bag_dir(bag_dir)[topics.TRIAL_RESULT]
     indices = [r.trial_index for r in results]
     assert indices == list(range(len(indices))), indices  # one record per trial: the manager's
-    assert not any("torque streamer lost" in r.abort_reason for r in results)
+    assert results[-1].aborted and results[-1].abort_reason.startswith(
+        "watchdog commanded zero torque mid-trial")
+    assert not any(r.aborted for r in results[:-1])
     fault_log.record(
         "13_trial_manager_stalled", "trial manager frozen (SIGSTOP) mid-trial past the watchdog's "
         "lease, then resumed (realtime)",
-        "watchdog: DDS liveliness of the command publisher lost (lease 0.5 s)",
-        "watchdog commands zero torque; the trial manager records the trial itself on resuming, "
-        "the watchdog writes no second record",
+        "watchdog: DDS liveliness of the command publisher lost (lease 0.5 s); trial manager: "
+        "the watchdog's notice of its zero",
+        "watchdog commands zero torque; the trial manager aborts the trial (the arm got the "
+        "zero) and records it; no second record; trial manager exit 1",
         round(time_to_zero, 3),
-        f"bag opens; {len(results)} trial records, one per trial"
-        + (f" (trial {results[-1].trial_index} aborted by the trial manager)"
-           if results[-1].aborted else ""))
+        f"bag opens; {len(results) - 1} completed trials and the aborted one, one record each")
 
 
 def test_foreign_publisher_on_the_command_topic_aborts_the_trial_naming_it(tmp_path):

@@ -39,6 +39,7 @@ from aimole_ros.conversions import (
     trial_result_to_msg,
 )
 from aimole_ros.safety import SafetyLimits, padded_states
+from aimole_ros.watchdog import parse_zero_notice, zero_notice
 from ros_harness import (
     COUNT,
     DURATION,
@@ -404,3 +405,9 @@ def test_the_graph_guard_names_intruders_forgers_and_a_second_experiment():
     assert "another trial manager" in other_experiment(alone + [own], own, "learner", [])
     two_learners = [("learner", "/"), ("learner", "/")]
     assert "2 learners" in other_experiment(alone, own, "learner", two_learners)
+
+
+def test_the_watchdogs_zero_notice_names_the_trial_it_voids():
+    assert parse_zero_notice(zero_notice(3, "needle path")) == ("needle path", 3)
+    for text in ("", "3", "x workspace_sweep", "-1 workspace_sweep", "3 "):
+        assert parse_zero_notice(text) is None, text

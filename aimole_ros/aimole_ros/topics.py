@@ -37,6 +37,11 @@ RECORDER_ALIVE = "/aimole/recorder_alive"
 #: endpoints on its own, and a watch not yet matched with the streaming publisher would never
 #: learn of its death.
 WATCHDOG_WATCHING = "/aimole/watchdog_watching"
+#: The watchdog's notice (``std_msgs/msg/String``, ``"<trial index> <reference name>"``, not
+#: latched, not recorded) that it commanded zero torque in that trial: the streamer's liveliness
+#: had lapsed. A trial manager that was only stalled and runs on learns from it that the arm
+#: did not get the trial's torques as it would record them, and aborts the trial.
+WATCHDOG_ZEROED = "/aimole/watchdog_zeroed"
 #: The recorder's report (``std_msgs/msg/String``, latched, not recorded), in the same form: the
 #: publishers of the experiment topics its subscriptions are matched with. A trial manager with
 #: ``recorder_node`` streams no trial before its own publishers and the learner's are listed: a

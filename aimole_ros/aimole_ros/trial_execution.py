@@ -17,7 +17,8 @@ recorder lost while the learner computes the input or while the robot is awaited
 once) or (checked before the arm is reset) that does not report
 its subscriptions matched with this node's and the learner's publishers, or (with
 ``watchdog_node``, checked there too) a watchdog that does not report its watch matched with
-this node's command publisher ends the trial: zero torque is commanded, the reason is logged
+this node's command publisher, or its notice of a zero it commanded in the trial (this node
+stalled: :mod:`aimole_ros.watchdog`) ends the trial: zero torque is commanded, the reason is logged
 and sent as ``TrialResult.abort_reason`` (what was applied and measured is kept, later
 samples are padded as that reason says), and the motion stops (its goal is aborted; without
 ``serve`` the node exits with code 1) so that an operator looks at the rig before it moves again.
@@ -31,11 +32,13 @@ limits, otherwise it is ignored with a warning.
 from __future__ import annotations
 
 import time
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from rclpy.duration import Duration
 from rclpy.event_handler import QoSLivelinessChangedInfo
+from rclpy.subscription import Subscription
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from aimole_ros import topics
@@ -47,6 +50,7 @@ from aimole_ros.guard import foreign_nodes, intruder_reason
 from aimole_ros.matched_publishers import lists_every, node_publishers
 from aimole_ros.motion_server import TrialAborted
 from aimole_ros.safety import padded_inputs, padded_states
+from aimole_ros.watchdog import ZEROED_REASON, parse_zero_notice
 
 
 #: How often :meth:`TrialExecution.wait_for_peers` logs what it still waits for [s].
@@ -87,6 +91,19 @@ class TrialExecution:
         while self._intruders() and time.monotonic() < deadline:
             self.command_zero()
             self.spin_for(self.sample_time)
+
+    def _watch_watchdog_zeroes(self) -> Subscription | None:
+        """The watchdog's notices of its zeros (:mod:`aimole_ros.watchdog`), if it has one."""
+        self._zeroed_trials: set[tuple[str, int]] = set()
+        return self.create_subscription(String, topics.WATCHDOG_ZEROED, self._on_watchdog_zeroed,
+                                        topics.RESULT_QOS) if self._watchdog_node else None
+
+    def _on_watchdog_zeroed(self, msg: String) -> None:
+        self._zeroed_trials.add(parse_zero_notice(msg.data))  # None for other text: never matches
+
+    def _raise_if_zeroed(self, trial_index: int) -> None:
+        if (self._reference.name, trial_index) in self._zeroed_trials:
+            raise TrialAborted(ZEROED_REASON)
 
     def _on_recorder_liveliness(self, info: QoSLivelinessChangedInfo) -> None:
         self._recorder_alive = info.alive_count
@@ -260,6 +277,7 @@ class TrialExecution:
             if not self._active:
                 raise TrialAborted("the trial manager left the active state")
             self._raise_if_recorder_gone()  # before every sample and while the learner computes
+            self._raise_if_zeroed(trial_index)
             check_stop()
 
         try:
@@ -283,6 +301,9 @@ class TrialExecution:
             self._raise_if_unsafe(0, initial)
             self._bounds = self._limits.tracking_bounds(reference.positions, initial[: len(self.joint_names)])
             self._stream(reference, torques, applied, measured, check)
+            if self._zeroed_sub is not None:  # a notice of the last samples, not yet handled
+                self._take_pending(self._zeroed_sub, self._on_watchdog_zeroed)
+            self._raise_if_zeroed(trial_index)
         except (TrialAborted, KeyboardInterrupt) as abort:
             reason = self.abort_trial(trial_index, abort, applied, measured)
             if isinstance(abort, KeyboardInterrupt):
@@ -356,12 +377,17 @@ class TrialExecution:
         """Handle every joint state waiting in the subscription's queue, past the executor: while
         a goal runs, the executor serves the action's pending tasks first and a tick could
         starve of the states that did arrive."""
+        self._take_pending(self._state_sub, self._on_joint_state)
+
+    @staticmethod
+    def _take_pending(subscription: Subscription, handle: Callable[[Any], None]) -> None:
+        """Hand every message waiting in ``subscription``'s queue to ``handle``, now."""
         while True:
-            with self._state_sub.handle:
-                taken = self._state_sub.handle.take_message(self._state_sub.msg_type, self._state_sub.raw)
+            with subscription.handle:
+                taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
             if taken is None:
                 return
-            self._on_joint_state(taken[0])
+            handle(taken[0])
 
     def _publish_result(self, reference: Reference, trial_index: int, applied: list, measured: list, reason: str) -> None:
         # A completed trial is complete and finite: padding changes only an aborted one.

@@ -168,6 +168,7 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
             String, topic, lambda msg, topic=topic: self._reports.__setitem__(topic, msg.data),
             topics.LATCHED_QOS) for topic, node in ((topics.RECORDER_MATCHED, self._recorder_node),
                                                     (topics.WATCHDOG_WATCHING, self._watchdog_node)) if node]
+        self._zeroed_sub = self._watch_watchdog_zeroes()
         self._reset_client = self.create_client(Trigger, self._reset_service)
         if self.serving:
             self.motions = MotionServer(self)
@@ -205,7 +206,7 @@ class TrialManagerNode(TrialExecution, LifecycleNode):
         for publisher in (self._reference_pub, self._result_pub):
             self.destroy_publisher(publisher)
         for subscription in (self._state_sub, self._input_sub, self._progress_sub, self._recorder_sub,
-                             *self._report_subs):
+                             self._zeroed_sub, *self._report_subs):
             if subscription is not None:
                 self.destroy_subscription(subscription)
         self.destroy_client(self._reset_client)

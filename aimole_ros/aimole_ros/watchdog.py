@@ -5,7 +5,8 @@ The watchdog (:mod:`aimole_ros.watchdog_node`) listens to the same topics as the
 commands and joint states after it are what was applied and measured, and a trial result ends
 it. When the process that streams the torques dies, :meth:`TrialInProgress.needs_zero` says
 whether the arm is left holding a non-zero torque, and :meth:`TrialInProgress.aborted_trial`
-gives the record of the cut trial that the watchdog publishes in its place.
+gives the record of the cut trial that the watchdog publishes in its place, and
+:func:`zero_notice` the notice of the zero that tells a stalled streamer its trial is void.
 """
 
 from __future__ import annotations
@@ -14,6 +15,23 @@ import numpy as np
 
 from aimole_ros.conversions import InputTrajectoryData, TrialData, joint_state_names
 from aimole_ros.safety import padded_inputs, padded_states
+
+
+#: Why a trial manager aborts a trial in which the watchdog commanded zero torque.
+ZEROED_REASON = ("watchdog commanded zero torque mid-trial: this node's command liveliness had "
+                 "lapsed (it stalled), so the arm did not get the trial's torques as recorded")
+
+
+def zero_notice(trial_index: int, reference_name: str) -> str:
+    """The text of the watchdog's notice that it commanded zero in that trial
+    (:data:`aimole_ros.topics.WATCHDOG_ZEROED`)."""
+    return f"{int(trial_index)} {reference_name}"
+
+
+def parse_zero_notice(text: str) -> tuple[str, int] | None:
+    """``(reference name, trial index)`` of a :func:`zero_notice`; None for other text."""
+    index, _, name = text.partition(" ")
+    return (name, int(index)) if index.isdigit() and name else None
 
 
 class TrialInProgress:

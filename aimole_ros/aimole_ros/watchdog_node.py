@@ -11,7 +11,9 @@ watchdog
 1. publishes zero torque on ``/effort_controller/commands``;
 2. publishes the cut trial on ``/aimole/trial_result`` as aborted (what was applied and measured
    up to the death, padded as the trial manager pads an aborted trial), so the recorder keeps
-   it and the learner does not learn from it. This record waits ``record_grace`` seconds (by
+   it and the learner does not learn from it, after a notice of the zero on
+   ``/aimole/watchdog_zeroed`` (:data:`aimole_ros.topics.WATCHDOG_ZEROED`) that ends the trial
+   of a streamer that was only stalled: its arm got the zero. This record waits ``record_grace`` seconds (by
    default the lease), and is left out when the trial's own result arrives meanwhile, and while
    the streamer's liveliness is back: a streamer that only stalled (a loaded machine once held
    one for a second) records its trial itself;
@@ -44,7 +46,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import LivelinessPolicy, QoSProfile
 from scara_task import JOINT_NAMES
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
 from aimole_ros import topics
 from aimole_ros.conversions import (MessageError, effort_command_msg, input_trajectory_from_msg,
@@ -52,7 +54,7 @@ from aimole_ros.conversions import (MessageError, effort_command_msg, input_traj
 from aimole_ros.node_main import run_node
 from aimole_ros.parameters import Param, declare_parameters
 from aimole_ros.matched_publishers import MatchedReport
-from aimole_ros.watchdog import TrialInProgress
+from aimole_ros.watchdog import TrialInProgress, zero_notice
 
 NODE_NAME = "watchdog"
 # How often the graph is read for command publishers that appeared or left [s].
@@ -100,6 +102,8 @@ class WatchdogNode(Node):
         self._command_pub = self.create_publisher(Float64MultiArray, topics.EFFORT_COMMANDS,
                                                   topics.COMMAND_QOS)
         self._result_pub = self.create_publisher(TrialResult, topics.TRIAL_RESULT,
+                                                 topics.RESULT_QOS)
+        self._zeroed_pub = self.create_publisher(String, topics.WATCHDOG_ZEROED,
                                                  topics.RESULT_QOS)
         self._lease_s = float(values["liveliness_lease"])
         self._grace_s = float(values["record_grace"]) or self._lease_s
@@ -179,9 +183,11 @@ class WatchdogNode(Node):
         self._command_pub.wait_for_all_acked(Duration(seconds=topics.ACK_TIMEOUT_S))
         self._cause = cause
         self._alive_when_lost = self._alive
-        if self._trial.aborted_trial(cause) is None:
+        trial = self._trial.aborted_trial(cause)
+        if trial is None:
             self.get_logger().error(f"{cause}; no trial was in progress")
             return
+        self._zeroed_pub.publish(String(data=zero_notice(trial.trial_index, trial.reference_name)))
         self.get_logger().warning(f"{cause}; the trial's record follows unless its streamer "
                                   f"records it within {self._grace_s} s")
         if self._record_timer is None:
