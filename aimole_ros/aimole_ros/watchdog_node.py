@@ -9,15 +9,16 @@ as the publisher's unmatching, if DDS notices the dead process first), without a
 watchdog
 
 1. publishes zero torque on ``/effort_controller/commands``;
-2. publishes the cut trial on ``/aimole/trial_result`` as aborted (what was applied and measured
+2. publishes a notice of it naming the trial on ``/aimole/watchdog_zeroed``
+   (:data:`aimole_ros.topics.WATCHDOG_ZEROED`): a streamer that had only stalled (a live
+   process's DDS was seen silent for about a second) aborts that trial, whose torques the arm
+   did not get, and records it;
+3. publishes the cut trial on ``/aimole/trial_result`` as aborted (what was applied and measured
    up to the death, padded as the trial manager pads an aborted trial), so the recorder keeps
-   it and the learner does not learn from it, after a notice of the zero on
-   ``/aimole/watchdog_zeroed`` (:data:`aimole_ros.topics.WATCHDOG_ZEROED`) that ends the trial
-   of a streamer that was only stalled: its arm got the zero. This record waits ``record_grace`` seconds (by
-   default the lease), and is left out when the trial's own result arrives meanwhile, and while
-   the streamer's liveliness is back: a streamer that only stalled (a loaded machine once held
-   one for a second) records its trial itself;
-3. logs the reason.
+   it and the learner does not learn from it: ``record_grace`` seconds later (by default the
+   lease), unless the trial's own record arrived meanwhile, and not while the streamer's
+   liveliness is back;
+4. logs the reason.
 
 It follows ``/aimole/input_trajectory``, ``/joint_states`` and ``/aimole/trial_result`` to know
 the trial in progress (:class:`aimole_ros.watchdog.TrialInProgress`).
@@ -179,15 +180,17 @@ class WatchdogNode(Node):
                  "liveliness lease with a non-zero torque commanded): watchdog commanded zero torque")
         self._command_pub.publish(effort_command_msg(np.zeros(len(self._trial.joint_names))))
         self._trial.on_command(np.zeros(len(self._trial.joint_names)))
-        # Logged once every reader (the arm, the recorder) has it: the log line means "delivered".
-        self._command_pub.wait_for_all_acked(Duration(seconds=topics.ACK_TIMEOUT_S))
         self._cause = cause
         self._alive_when_lost = self._alive
         trial = self._trial.aborted_trial(cause)
+        if trial is not None:  # at once: a stalled streamer must not go on with that trial
+            self._zeroed_pub.publish(String(data=zero_notice(trial.trial_index,
+                                                             trial.reference_name)))
+        # Logged once every reader (the arm, the recorder) has it: the log line means "delivered".
+        self._command_pub.wait_for_all_acked(Duration(seconds=topics.ACK_TIMEOUT_S))
         if trial is None:
             self.get_logger().error(f"{cause}; no trial was in progress")
             return
-        self._zeroed_pub.publish(String(data=zero_notice(trial.trial_index, trial.reference_name)))
         self.get_logger().warning(f"{cause}; the trial's record follows unless its streamer "
                                   f"records it within {self._grace_s} s")
         if self._record_timer is None:
