@@ -447,18 +447,18 @@ def test_a_learned_law_is_kept_exactly_and_read_back_in_the_arms_joint_order(tmp
     write_learned_input(LearnedInput("motion", 4, SAMPLE_TIME, JOINTS, applied, law, STATES), tmp_path)
     np.testing.assert_array_equal(read_learned_input(tmp_path / "motion.csv", JOINTS).inputs, applied)
     path = tmp_path / f"motion{LAW_SUFFIX}"
-    read, states = read_learned_law(path, JOINTS, SAMPLE_TIME)
+    read, states = read_learned_law(path, JOINTS, SAMPLE_TIME, 3)
     assert states == STATES
     for name in ("gains", "states", "feedforward", "correction_limit"):
         np.testing.assert_array_equal(getattr(read, name), getattr(law, name))
-    swapped, _ = read_learned_law(path, JOINTS[::-1], SAMPLE_TIME)
+    swapped, _ = read_learned_law(path, JOINTS[::-1], SAMPLE_TIME, 3)
     np.testing.assert_array_equal(swapped.gains, law.gains[:, ::-1, :])
     np.testing.assert_array_equal(swapped.feedforward, law.feedforward[:, ::-1])
     np.testing.assert_array_equal(swapped.correction_limit, law.correction_limit[::-1])
     unbounded = dataclasses.replace(law, correction_limit=None)
     write_learned_law(LearnedInput("free", 0, SAMPLE_TIME, JOINTS, applied, unbounded, STATES),
                       tmp_path / "free.npz")
-    assert read_learned_law(tmp_path / "free.npz", JOINTS, SAMPLE_TIME)[0].correction_limit is None
+    assert read_learned_law(tmp_path / "free.npz", JOINTS, SAMPLE_TIME, 3)[0].correction_limit is None
 
 
 @pytest.mark.parametrize("spoil, message", [
@@ -469,7 +469,7 @@ def test_a_file_that_is_not_a_learned_law_is_refused_naming_it(tmp_path, spoil, 
     path = tmp_path / f"motion{LAW_SUFFIX}"
     spoil(path)
     with pytest.raises(ReferenceFileError, match=re.escape(message)) as refused:
-        read_learned_law(path, JOINTS, SAMPLE_TIME)
+        read_learned_law(path, JOINTS, SAMPLE_TIME, 3)
     assert path.name in str(refused.value)
 
 
@@ -478,9 +478,11 @@ def test_a_learned_law_for_other_joints_or_another_sample_time_is_refused(tmp_pa
     path = tmp_path / "law.npz"
     write_learned_law(LearnedInput("motion", 0, SAMPLE_TIME, JOINTS, law.feedforward, law, STATES), path)
     with pytest.raises(ReferenceFileError, match=r"inputs \['joint1', 'joint2'\], the arm's joints"):
-        read_learned_law(path, ("joint1", "joint3"), SAMPLE_TIME)
+        read_learned_law(path, ("joint1", "joint3"), SAMPLE_TIME, 3)
     with pytest.raises(ReferenceFileError, match="sample time 0.01 s, the learned input's 0.005 s"):
-        read_learned_law(path, JOINTS, 0.005)
+        read_learned_law(path, JOINTS, 0.005, 3)
+    with pytest.raises(ReferenceFileError, match="3 samples, the learned input 4"):
+        read_learned_law(path, JOINTS, SAMPLE_TIME, 4)
 
 
 @pytest.mark.timeout(600)
@@ -495,7 +497,7 @@ def test_execute_plays_a_motion_learned_with_feedback_with_its_law(feedback_run,
     # 3 of the 5 trials ran a law, and the law's trials track best (measured on this run)
     assert best.feedback is not None, best.trial_index
     kept, _ = read_learned_law(run_dir / "learned" / f"reach_and_inject{LAW_SUFFIX}", JOINTS,
-                               best.sample_time)
+                               best.sample_time, COUNT)
     np.testing.assert_array_equal(kept.gains, best.feedback.gains)
     parameter_file = default_parameter_file()
     open_loop = execution_settings(run_dir, "reach_and_inject", 1, parameter_file, open_loop=True)

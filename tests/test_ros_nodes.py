@@ -19,7 +19,7 @@ from sim_scara import OUTPUT_MATRIX, ScaraArm, ScaraParams
 from std_msgs.msg import Empty, Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 
-from aimole_ros import topics, trial_execution
+from aimole_ros import peers, topics
 from aimole_ros.recorded_experiment import RecordedExperiment
 from aimole_ros.conversions import (
     InputTrajectoryData,
@@ -390,7 +390,7 @@ def test_a_trial_manager_streams_nothing_before_the_recorder_is_matched_with_its
         assert topic in log.split("does not list the publishers on ", 1)[1].splitlines()[0]
 
 
-class _Waiting(trial_execution.TrialExecution):
+class _Waiting(peers.PeerChecks):
     """The peer wait of a trial manager on a clock of its own: each spin takes a second, and
     ``missing`` says what is missing until ``ready_after`` seconds have passed."""
 
@@ -418,7 +418,7 @@ class _Waiting(trial_execution.TrialExecution):
     (1e9, "recorder node 'recorder' (no live heartbeat)", 6)])  # at 10 .. 60 s, then given up
 def test_the_peer_wait_logs_what_is_missing_every_ten_seconds(monkeypatch, ready_after, missing, logs):
     node = _Waiting(ready_after, startup_timeout=60.0)
-    monkeypatch.setattr(trial_execution.time, "monotonic", lambda: node.now)
+    monkeypatch.setattr(peers.time, "monotonic", lambda: node.now)
     assert node.wait_for_peers() == missing
     assert len(node.logged) == logs
     assert node.logged[0] == ("waiting for the recorder node 'recorder' (no live heartbeat) "

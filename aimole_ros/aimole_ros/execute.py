@@ -85,9 +85,7 @@ def execution_settings(run_dir: Path, motion: str, repeat: int, parameter_file: 
     parameters = {"input_file": str(path.resolve()), "trials_per_reference": str(repeat)}
     law_path = path.with_name(f"{motion}{LAW_SUFFIX}")
     if law_path.is_file() and not open_loop:
-        law, _ = read_learned_law(law_path, joints, learned.sample_time)  # refused here, not in a node
-        if law.num_samples != samples:
-            raise ValueError(f"{law_path.name} has {law.num_samples} samples, {path.name} {samples}")
+        read_learned_law(law_path, joints, learned.sample_time, samples)  # refused here, not in a node
         parameters["feedback_file"] = str(law_path.resolve())
     lengths = motion_files.node_parameters(parameter_file, "learner").get("link_lengths")
     if lengths:

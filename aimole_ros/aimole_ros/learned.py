@@ -193,7 +193,7 @@ def read_learned_input(path: str | os.PathLike[str],
 
 
 def read_learned_law(path: str | os.PathLike[str], joint_names: Sequence[str],
-                     sample_time: float) -> tuple[FeedbackLaw, tuple[str, ...]]:
+                     sample_time: float, num_samples: int) -> tuple[FeedbackLaw, tuple[str, ...]]:
     """Read a learned feedback law, its inputs in the order of ``joint_names``.
 
     Parameters
@@ -204,6 +204,8 @@ def read_learned_law(path: str | os.PathLike[str], joint_names: Sequence[str],
         The arm's joints; the law must have one input for each.
     sample_time : float
         The learned input's sample time [s]; the law's must equal it.
+    num_samples : int
+        The learned input's samples; the law must have as many.
 
     Returns
     -------
@@ -215,7 +217,8 @@ def read_learned_law(path: str | os.PathLike[str], joint_names: Sequence[str],
     Raises
     ------
     ReferenceFileError
-        If the file is not such a law or does not fit the joints or the sample time.
+        If the file is not such a law or does not fit the joints, the sample time or the
+        number of samples.
     """
     path = Path(path)
     keys = {"feedforward", "gains", "states", "correction_limit", "sample_time", "input_names",
@@ -246,4 +249,7 @@ def read_learned_law(path: str | os.PathLike[str], joint_names: Sequence[str],
     if len(states) != law.states.shape[1]:
         raise ReferenceFileError(path, None, f"{len(states)} state names for the law's "
                                  f"{law.states.shape[1]} states")
+    if law.num_samples != num_samples:
+        raise ReferenceFileError(path, None, f"{law.num_samples} samples, the learned input "
+                                 f"{num_samples}")
     return law, states

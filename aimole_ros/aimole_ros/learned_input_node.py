@@ -66,10 +66,8 @@ class LearnedInputNode(Node):
         self._law, self._law_states = None, ()
         if values["feedback_file"]:
             self._law, self._law_states = read_learned_law(
-                values["feedback_file"], self._joint_names, self._learned.sample_time)
-            if self._law.num_samples != self._learned.inputs.shape[0]:
-                raise ValueError(f"{values['feedback_file']} has {self._law.num_samples} samples, "
-                                 f"{values['input_file']} {self._learned.inputs.shape[0]}")
+                values["feedback_file"], self._joint_names, self._learned.sample_time,
+                self._learned.inputs.shape[0])
         lengths = values["link_lengths"]
         self._arm = ArmSpec(link_lengths=tuple(lengths)) if lengths else ArmSpec()
         self._trials = int(values["trials_per_reference"])

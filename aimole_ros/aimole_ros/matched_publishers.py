@@ -4,7 +4,7 @@ DDS tells a node of the death of a publisher, or gives it a publisher's messages
 subscription is matched with that publisher, and discovery matches each pair of endpoints in its
 own time (seconds, on a loaded machine). The watchdog and the recorder therefore publish, latched,
 a report of the publishers they are matched with, and the trial manager streams no trial before
-the reports list the publishers that matter (:mod:`aimole_ros.trial_execution`).
+the reports list the publishers that matter (:mod:`aimole_ros.peers`).
 
 rclpy gives a subscription's matched *count* only, and the graph the publishers' names (endpoint
 GIDs); the two are discovered separately. :func:`matched_publishers` therefore adds a publisher

@@ -26,7 +26,8 @@ for every trial:
 5. publish ``/aimole/trial_result`` (a goal then waits for the learner's ``/aimole/progress``).
 
 Safety and trust during a trial (what ends it, with zero torque; which inputs and which other
-publishers are refused): :mod:`aimole_ros.trial_execution`.
+publishers are refused): :mod:`aimole_ros.trial_execution`; the peers it waits for and watches:
+:mod:`aimole_ros.peers`.
 
 Before the first trial it waits up to ``startup_timeout`` until the arm and the learner are
 matched, (if ``recorder_node`` is set) the recorder reports its subscriptions matched with this
