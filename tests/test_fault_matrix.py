@@ -248,7 +248,10 @@ def test_a_trial_manager_stalled_mid_trial_aborts_the_trial_the_watchdog_zeroed(
     bag_dir = tmp_path / "bag"
     with NodeProcesses(tmp_path) as nodes, Probe("fault_probe") as probe:
         commands = Commands(probe)
-        _start_realtime_rig(nodes, bag_dir, watchdog=True, duration=4.0, record_grace=120.0)
+        # the stop lasts seconds (the watchdog's lease, its wait for acknowledgements, the
+        # test's): a stale-state limit longer than that leaves the end of the trial to the notice
+        _start_realtime_rig(nodes, bag_dir, watchdog=True, duration=4.0, record_grace=120.0,
+                            stale_state_limit=6000)
         assert probe.spin_until(lambda: commands.nonzero_run() >= 30, 120.0), nodes.log("trial_manager")
         manager = nodes.processes["trial_manager"]
         stopped_at = time.monotonic()
