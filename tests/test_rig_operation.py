@@ -95,6 +95,7 @@ def test_execute_reproduces_the_learned_tip_error(learned_run, tmp_path):
     done = run_aimole("execute", str(run_dir), "--motion", "circle", "--repeat", "2",
                       "--output", str(execution), timeout=200)
     assert done.returncode == 0, done.stdout + done.stderr
+    assert "learned/circle.csv open loop" in done.stdout  # learned without a feedback law
     record = RecordedExperiment.from_bag(execution / "bag").references["circle"]
     learned = read_learned_input(run_dir / "learned" / "circle.csv", JOINTS)
     assert [trial.trial_index for trial in record.completed_trials] == [0, 1]

@@ -508,6 +508,7 @@ def test_execute_plays_a_motion_learned_with_feedback_with_its_law(feedback_run,
          "reach_and_inject", "--output", str(execution)],
         env=experiment_environment(), capture_output=True, text=True, timeout=280)
     assert done.returncode == 0, done.stdout + done.stderr
+    assert f"reach_and_inject.csv with its feedback law (reach_and_inject{LAW_SUFFIX})" in done.stdout
     played = RecordedExperiment.from_bag(execution / "bag").references["reach_and_inject"]
     (sent,), (trial,) = played.inputs, played.trials
     assert not trial.aborted

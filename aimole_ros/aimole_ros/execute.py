@@ -130,6 +130,10 @@ def _run_from_arguments(arguments: argparse.Namespace) -> int:
                                       parameter_file, not arguments.no_sim, arguments.open_loop)
         settings.timing = arguments.timing
         settings.output = arguments.output or settings.output
+        played = settings.extra_parameters["learned_input"]
+        print(f"playing {arguments.run / LEARNED_DIR / arguments.motion}.csv "
+              + (f"with its feedback law ({Path(played['feedback_file']).name})"
+                 if "feedback_file" in played else "open loop"), flush=True)
         return run_experiment(settings)
     except (ReferenceFileError, ValueError) as error:
         raise SystemExit(f"aimole execute: {error}") from None
