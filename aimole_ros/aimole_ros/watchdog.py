@@ -88,6 +88,12 @@ class TrialInProgress:
         """True while the last command on the topic was a non-zero torque."""
         return self.last_command is not None and bool(np.any(self.last_command != 0.0))
 
+    @property
+    def streaming(self) -> bool:
+        """True while a trial's input is known and torques were applied for it (until its
+        result): the trial :meth:`aborted_trial` would record."""
+        return self._input is not None and bool(self._applied)
+
     def aborted_trial(self, cause: str) -> TrialData | None:
         """The record of the trial cut short, or None when no trial was streaming.
 
@@ -102,7 +108,7 @@ class TrialInProgress:
             Aborted, with what was applied and measured, padded as
             :func:`aimole_ros.safety.padded_inputs` and :func:`padded_states` do.
         """
-        if self._input is None or not self._applied:
+        if not self.streaming:
             return None
         count = self._input.num_samples
         reason = (f"{cause}; applied {len(self._applied)} of {count} input samples and measured "

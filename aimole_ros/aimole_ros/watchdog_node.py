@@ -58,6 +58,9 @@ from aimole_ros.matched_publishers import MatchedReport
 from aimole_ros.watchdog import TrialInProgress, zero_notice
 
 NODE_NAME = "watchdog"
+#: The cause its zero and its record of a cut trial give.
+STREAMER_LOST = (f"torque streamer lost (a publisher of {topics.EFFORT_COMMANDS} missed its "
+                 "liveliness lease with a non-zero torque commanded): watchdog commanded zero torque")
 # How often the graph is read for command publishers that appeared or left [s].
 _REPORT_PERIOD_S = 0.1
 PARAMETERS = (
@@ -111,7 +114,6 @@ class WatchdogNode(Node):
         self._alive = 0  # command publishers alive, as the last liveliness event counted them
         self._record_timer = None  # armed while a cut trial's record waits (_record_cut_trial)
         self._alive_when_lost = 0
-        self._cause = ""
         qos = watch_qos(self._lease_s)
         watch = self.create_subscription(
             Float64MultiArray, topics.EFFORT_COMMANDS, self._on_command, qos,
@@ -155,7 +157,7 @@ class WatchdogNode(Node):
 
     def _on_result(self, msg: TrialResult) -> None:
         self._trial.on_result(msg.reference_name, msg.trial_index)
-        if self._record_timer is not None and self._trial.aborted_trial("") is None:
+        if self._record_timer is not None and not self._trial.streaming:
             self._stop_waiting()
             self.get_logger().info(f"{msg.reference_name} trial {msg.trial_index} recorded by "
                                    "its streamer: the watchdog writes no record")
@@ -176,22 +178,19 @@ class WatchdogNode(Node):
                                f"{None if self._trial.last_command is None else self._trial.last_command.tolist()}")
         if not self._trial.needs_zero():
             return
-        cause = (f"torque streamer lost (a publisher of {topics.EFFORT_COMMANDS} missed its "
-                 "liveliness lease with a non-zero torque commanded): watchdog commanded zero torque")
         self._command_pub.publish(effort_command_msg(np.zeros(len(self._trial.joint_names))))
         self._trial.on_command(np.zeros(len(self._trial.joint_names)))
-        self._cause = cause
         self._alive_when_lost = self._alive
-        trial = self._trial.aborted_trial(cause)
+        trial = self._trial.aborted_trial(STREAMER_LOST)
         if trial is not None:  # at once: a stalled streamer must not go on with that trial
             self._zeroed_pub.publish(String(data=zero_notice(trial.trial_index,
                                                              trial.reference_name)))
         # Logged once every reader (the arm, the recorder) has it: the log line means "delivered".
         self._command_pub.wait_for_all_acked(Duration(seconds=topics.ACK_TIMEOUT_S))
         if trial is None:
-            self.get_logger().error(f"{cause}; no trial was in progress")
+            self.get_logger().error(f"{STREAMER_LOST}; no trial was in progress")
             return
-        self.get_logger().warning(f"{cause}; the trial's record follows unless its streamer "
+        self.get_logger().warning(f"{STREAMER_LOST}; the trial's record follows unless its streamer "
                                   f"records it within {self._grace_s} s")
         if self._record_timer is None:
             self._record_timer = self.create_timer(self._grace_s, self._record_cut_trial)
@@ -206,7 +205,7 @@ class WatchdogNode(Node):
         if self._alive > self._alive_when_lost:
             return  # it owns its trial; should it be lost again, the wait goes on
         self._stop_waiting()
-        trial = self._trial.aborted_trial(self._cause)
+        trial = self._trial.aborted_trial(STREAMER_LOST)
         if trial is None:
             return
         self.get_logger().error(f"{trial.reference_name} trial {trial.trial_index} ABORTED: "
