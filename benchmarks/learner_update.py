@@ -7,7 +7,9 @@ limits ``ScaraParams.torque_limits``, the default learner mode, and real trials:
 own probes, then learning trials through the arm. Every ``N`` runs in a fresh process (so its
 peak resident memory is its own), with one BLAS thread. The learner holds each input for its
 default number of samples (``AIMOLE.hold``: 10 at 1 kHz, so it learns ``N / 10`` samples);
-``--hold 1`` measures it learning every controller sample (the matrix-free path above 300).
+``--hold 1`` measures it learning every controller sample (the matrix-free path above 300);
+``--feedback`` measures the learner that designs a feedback law for every learning trial (the
+default of ``learn`` on the arm, which applies the law), with the law's design time printed.
 
 Printed per ``N``:
 
@@ -28,7 +30,7 @@ the seeds. The two rates see other noise draws, and a learning path is chaotic i
 the seeds' medians, not one seed's ratio, compare the rates.
 
 Run: ``PYTHONPATH=aimole_core:scara_task:sim_scara .venv/bin/python benchmarks/learner_update.py``
-(``--sizes``, ``--warm``, ``--hold``, ``--no-curves``, ``--curve-seeds``).
+(``--sizes``, ``--warm``, ``--hold``, ``--feedback``, ``--no-curves``, ``--curve-seeds``).
 """
 
 from __future__ import annotations
@@ -76,25 +78,28 @@ def maxrss_bytes() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: kilobytes
 
 
-def measure(num_samples: int, warm: int, seed: int = 0, hold: int | None = None) -> dict:
-    """Probes, the cold update and ``warm`` timed warm updates, then one traced update."""
+def measure(num_samples: int, warm: int, seed: int = 0, hold: int | None = None,
+            feedback: bool = False) -> dict:
+    """Probes, the cold update and ``warm`` timed warm updates, then one traced update (with
+    ``feedback`` the learner designs a law for every learning trial and the arm applies it)."""
     params = ScaraParams()
     arm = ScaraArm(params, sample_time=SAMPLE_TIME, seed=seed)
     limits = np.array(params.torque_limits)
     reference = stretched_reference(num_samples)
     learner = AIMOLE(reference, arm.output_matrix, SAMPLE_TIME, input_limits=(-limits, limits), seed=seed,
-                     hold=hold)
+                     hold=hold, feedback=feedback)
     rss_start = maxrss_bytes()
     updates = []
     probes = 0
     while len(updates) < 1 + warm + 1:
         u = learner.next_input()
-        x = arm.run_trial(u)
+        x = arm.run_trial(u, feedback=learner.feedback_law)
+        applied = arm.last_applied_input if feedback else u
         traced = len(updates) == 1 + warm
         if traced:
             tracemalloc.start()
         start, cpu_start = time.perf_counter(), time.process_time()
-        learner.observe(u, x)
+        learner.observe(applied, x)
         seconds, cpu = time.perf_counter() - start, time.process_time() - cpu_start
         if traced:
             _, peak = tracemalloc.get_traced_memory()
@@ -173,7 +178,7 @@ def child(args: argparse.Namespace) -> None:
     if args.curve is not None:
         print(json.dumps(learning_curve(args.curve, args.seed)))
     else:
-        print(json.dumps(measure(args.child, args.warm, hold=args.hold)))
+        print(json.dumps(measure(args.child, args.warm, hold=args.hold, feedback=args.feedback)))
 
 
 def run_child(*extra: str) -> dict:
@@ -192,6 +197,8 @@ def main() -> None:
     parser.add_argument("--warm", type=int, default=4, help="timed warm updates per N (median)")
     parser.add_argument("--hold", type=int, default=None,
                         help="controller samples per learned input (default: the learner's, 10 at 1 kHz)")
+    parser.add_argument("--feedback", action="store_true",
+                        help="the learner with its LQR feedback law (learn's default on the arm)")
     parser.add_argument("--no-curves", action="store_true", help="skip the 100 Hz / 1 kHz learning curves")
     parser.add_argument("--curve-seeds", type=int, default=1, help="seeds 0.. of the learning curves")
     parser.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
@@ -208,7 +215,8 @@ def main() -> None:
     rows = []
     for n in args.sizes:
         result = run_child("--child", str(n), "--warm", str(args.warm),
-                           *(["--hold", str(args.hold)] if args.hold is not None else []))
+                           *(["--hold", str(args.hold)] if args.hold is not None else []),
+                           *(["--feedback"] if args.feedback else []))
         cold, warm_updates, traced = result["updates"][0], result["updates"][1:-1], result["updates"][-1]
         order = np.argsort([u["seconds"] for u in warm_updates])
         median = warm_updates[order[len(order) // 2]]
@@ -221,15 +229,16 @@ def main() -> None:
                          probes=result["probes"], hold=result["hold"]))
 
     if rows:
-        print_table(rows, args.warm)
+        print_table(rows, args.warm, args.feedback)
     compare_and_curves(args)
 
 
-def print_table(rows: list, warm: int) -> None:
+def print_table(rows: list, warm: int, feedback: bool = False) -> None:
     from aimole_core.learner import MAX_CENTRES, MAX_HYPER_POINTS
     from aimole_core.lifted_operator import DENSE_MAX_SAMPLES
 
-    print(f"AI-MOLE learner update on the simulated SCARA at 1 kHz ({MOTION}, torque limits, default mode), "
+    print(f"AI-MOLE learner update on the simulated SCARA at 1 kHz ({MOTION}, torque limits, default mode"
+          f"{' with its feedback law' if feedback else ''}), "
           f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']} (the targets are for one); "
           f"{MAX_HYPER_POINTS} hyperparameter points, {MAX_CENTRES} DTC centres, dense P up to "
           f"{DENSE_MAX_SAMPLES} learned samples")
@@ -254,6 +263,9 @@ def print_table(rows: list, warm: int) -> None:
           "update peak: tracemalloc peak of one more warm update; RSS growth: ru_maxrss over the whole run; "
           f"probes per N: {', '.join(str(r['probes']) for r in rows)}; "
           "1-min load average per N: " + ", ".join(f"{r['load']:.1f}" for r in rows))
+    if feedback:
+        print("law design s (of the median update, within its wall time) per N: "
+              + ", ".join(f"{r['split'].get('feedback', 0.0):.2f}" for r in rows))
     by_n = {row["n"]: row for row in rows}
     large = max(by_n)
     if 1000 in by_n and large > 1000:

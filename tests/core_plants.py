@@ -132,6 +132,35 @@ class StictionPlant:
                                    np.zeros((x.shape[0], 2))], axis=1)
 
 
+class FeedbackStictionPlant(StictionPlant):
+    """:class:`StictionPlant` that applies a feedback law at every measured state (the angles
+    carry the plant's noise) and records what it applied."""
+
+    def __init__(self, sample_time: float = 0.02) -> None:
+        super().__init__(sample_time)
+        self.last_applied_input = None
+
+    def run_trial(self, u: np.ndarray, feedback=None) -> np.ndarray:
+        x = np.empty((u.shape[0] + 1, 4))
+        noise = np.concatenate([1e-4 * self.noise.standard_normal((x.shape[0], 2)),
+                                np.zeros((x.shape[0], 2))], axis=1)
+        q, dq = self.x0[:2].copy(), self.x0[2:].copy()
+        x[0] = self.x0 + noise[0]
+        applied = np.empty_like(u)
+        h = self.ts / 20
+        for n in range(u.shape[0]):
+            applied[n] = u[n] if feedback is None else feedback.applied_input(n, x[n])
+            for _ in range(20):
+                penetration = np.maximum(np.abs(q) - self.stop, 0.0) * np.sign(q)
+                torque = (applied[n] - self.viscous * dq - self.coulomb * np.tanh(dq / self.creep)
+                          - 2e3 * penetration)
+                dq = dq + h * torque / self.inertia
+                q = q + h * dq
+            x[n + 1] = np.concatenate([q, dq]) + noise[n + 1]
+        self.last_applied_input = applied
+        return x
+
+
 class LinearModel:
     """A known linear model ``x(n+1) = A x(n) + B u(n)`` with the roll-out interface of
     :class:`aimole_core.GPDynamicsModel` (``step`` gives the next state and its Jacobians)."""

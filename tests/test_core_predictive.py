@@ -304,3 +304,44 @@ def test_predictive_mode_replay_reproduces_every_input():
         np.testing.assert_allclose(replay.next_input(), u, rtol=0, atol=1e-12)
         replay.observe(u, x)
     assert replay.last_report.anchor is not None and replay.last_report.trust_radius > 0
+
+
+@pytest.mark.parametrize("feedback", [False, True])
+def test_predictive_step_solves_the_model_longer_when_a_law_keeps_the_trial_on_the_prediction(
+        monkeypatch, feedback):
+    """Under a feedback law the trial follows the prediction, and the step solves the model's
+    problem further (:data:`FEEDBACK_SOLVER_ITERATIONS`): on a friction plant the lifted map is
+    badly conditioned and a short solve stops far above the model's optimum; open loop the
+    shorter solve stays (a longer one steps further into where the model is wrong)."""
+    import aimole_core.predictive_step as predictive_module
+    from core_plants import FeedbackStictionPlant
+
+    plant = FeedbackStictionPlant()
+    t = np.arange(1, 61) / 60
+    reference = np.stack([0.5 * np.sin(np.pi * t) ** 2, -0.3 * np.sin(np.pi * t) ** 2], 1)
+    limits = (np.array([-20.0, -10.0]), np.array([20.0, 10.0]))
+    solve = predictive_module.predictive_delta
+    used, gains = [], []
+
+    def compared(model, state, ref, output_matrix, w_bar, s_bar, input_limits, count):
+        result = solve(model, state, ref, output_matrix, w_bar, s_bar, input_limits, count)
+        short = solve(model, state, ref, output_matrix, w_bar, s_bar, input_limits,
+                      predictive_module.SOLVER_ITERATIONS)
+        used.append(count)
+        gains.append(short[1] / result[1])  # the same iterates: the longer solve only goes on
+        return result
+
+    monkeypatch.setattr(predictive_module, "predictive_delta", compared)
+    learner = AIMOLE(reference, plant.c, plant.ts, input_limits=limits, mode="predictive", seed=0,
+                     feedback=feedback)
+    for _ in range(7):
+        u = learner.next_input()
+        x = plant.run_trial(u, feedback=learner.feedback_law)
+        learner.observe(plant.last_applied_input, x)
+    assert len(used) >= 3, used
+    if not feedback:
+        assert set(used) == {predictive_module.SOLVER_ITERATIONS} and set(gains) == {1.0}
+        return
+    assert set(used) == {predictive_module.FEEDBACK_SOLVER_ITERATIONS}
+    assert min(gains) >= 1.0, gains
+    assert max(gains) > 2.0, gains  # the short solve stopped at more than twice the cost

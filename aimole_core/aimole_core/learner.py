@@ -433,7 +433,7 @@ class AIMOLE:
         # compute everything on copies first, then commit: a failure leaves the learner as it was
         excitation, phase, rule = self._excitation, self.phase, copy.deepcopy(self.rule)
         problem = LearningProblem(self._learning_reference(), self.output_matrix, self.input_limits,
-                                  self.noise_std, self.seed)
+                                  self.noise_std, self.seed, self.feedback)
         report, model, warm, seconds = self.last_report, self.model, self._warm_starts, 0.0
         state_noise, law, refusal = self.state_noise, None, None
         measured_bounds = dict(self._measured_bounds)

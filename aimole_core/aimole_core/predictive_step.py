@@ -42,8 +42,18 @@ from .lifted_operator import finite_part, lifted_operator
 from .rollout import SteppableModel, anchored_rollout, measured_linear_operator
 from .step_rule import HISTORY_LENGTH, LearningProblem, Proposal, StepRule, Trial, UpdateReport
 
-#: Levenberg-Marquardt iterations on the model per trial.
+#: Levenberg-Marquardt iterations on the model per trial, for trials that run open loop.
 SOLVER_ITERATIONS = 12
+#: ... and for trials under a feedback law that regulates to the predicted states. The model's
+#: lifted map is badly conditioned (a mechanical plant's gain falls steeply with frequency),
+#: so its weak directions converge slowly at the damping the iteration settles at: after 12
+#: iterations the predicted cost was up to 9 times what 60 reach (simulated SCARA, family
+#: tuning members; on the stiction test plant 60 still stop up to 8 times above what 300
+#: reach). With the law the trial follows the prediction, and 60 learned better than 12 on
+#: the family's tuning members, then on 40 held-out ones; open loop the longer solve steps
+#: further into where the model is wrong, and on the tuning members it was no better
+#: (docs/BENCHMARKS.md, "The inner solve").
+FEEDBACK_SOLVER_ITERATIONS = 60
 #: First damping of the inner iteration, and its range (x10 on failure, /10 on success).
 FIRST_DAMPING = 1e-3
 DAMPING_RANGE = (1e-9, 1e9)
@@ -184,6 +194,7 @@ def predictive_delta(
     w_bar: np.ndarray,
     s_bar: np.ndarray,
     input_limits: Optional[Tuple[np.ndarray, np.ndarray]],
+    iterations: int = SOLVER_ITERATIONS,
 ) -> Tuple[np.ndarray, float, float, np.ndarray]:
     """Step from the anchor that minimises the model's predicted cost within the radius.
 
@@ -197,6 +208,9 @@ def predictive_delta(
         Autonomous weights (the solver's metric; the radius is in :func:`step_norm`).
     input_limits : (low, high) or None
         Every iterate is projected into them, and the model judges the projected input.
+    iterations : int
+        Levenberg-Marquardt iterations (:data:`SOLVER_ITERATIONS`,
+        :data:`FEEDBACK_SOLVER_ITERATIONS`).
 
     Returns
     -------
@@ -229,7 +243,7 @@ def predictive_delta(
     cost = weighted_cost(reference, output, w_bar)
     damping = FIRST_DAMPING
     accepted = False
-    for _ in range(SOLVER_ITERATIONS):
+    for _ in range(iterations):
         p = finite_part(lifted_operator(a, b, output_matrix))  # the roll-out judges the rest
         with np.errstate(all="ignore"):
             step = norm_optimal_deltas(p, reference - output, w_bar, s_bar, [damping])[0]
@@ -350,7 +364,8 @@ class PredictiveRule(StepRule):
             start = time.perf_counter()
             delta, predicted_cost, damping, predicted_next = predictive_delta(
                 attempt, state, problem.reference, problem.output_matrix, w_bar, s_bar,
-                problem.input_limits)
+                problem.input_limits,
+                FEEDBACK_SOLVER_ITERATIONS if problem.feedback else SOLVER_ITERATIONS)
             seconds["step"] = seconds.get("step", 0.0) + time.perf_counter() - start
             change = (p_linear @ delta.reshape(-1)).reshape(-1, num_outputs)
             if np.any(np.sqrt(np.mean(change**2, axis=0)) > noise):

@@ -62,6 +62,9 @@ class LearningProblem:
     noise_std : ndarray, shape (O,), or None
         Measurement noise per output, estimated during probing.
     seed : int
+    feedback : bool
+        Whether the learning trials run a feedback law that regulates to the states the rule
+        predicts (:attr:`Proposal.predicted_states`), so that a trial follows the prediction.
     """
 
     reference: np.ndarray
@@ -69,6 +72,7 @@ class LearningProblem:
     input_limits: Optional[Tuple[np.ndarray, np.ndarray]]
     noise_std: Optional[np.ndarray]
     seed: int
+    feedback: bool = False
 
     def output_of(self, x: np.ndarray) -> np.ndarray:
         """Outputs ``y(n) = C x(n+1)`` of a state trajectory, shape ``(N, O)``."""
