@@ -114,19 +114,24 @@ class StictionPlant:
         self.coulomb, self.creep = np.array([2.0, 1.0]), 0.005
         self.noise = np.random.default_rng(5)
 
+    def advance(self, q: np.ndarray, dq: np.ndarray, u_sample: np.ndarray):
+        """Angles and velocities one sample later under the held input ``u_sample``."""
+        substeps = 20
+        h = self.ts / substeps
+        for _ in range(substeps):
+            penetration = np.maximum(np.abs(q) - self.stop, 0.0) * np.sign(q)
+            torque = (u_sample - self.viscous * dq - self.coulomb * np.tanh(dq / self.creep)
+                      - 2e3 * penetration)
+            dq = dq + h * torque / self.inertia
+            q = q + h * dq
+        return q, dq
+
     def run_trial(self, u: np.ndarray) -> np.ndarray:
         x = np.empty((u.shape[0] + 1, 4))
         x[0] = self.x0
         q, dq = self.x0[:2].copy(), self.x0[2:].copy()
-        substeps = 20
-        h = self.ts / substeps
         for n in range(u.shape[0]):
-            for _ in range(substeps):
-                penetration = np.maximum(np.abs(q) - self.stop, 0.0) * np.sign(q)
-                torque = (u[n] - self.viscous * dq - self.coulomb * np.tanh(dq / self.creep)
-                          - 2e3 * penetration)
-                dq = dq + h * torque / self.inertia
-                q = q + h * dq
+            q, dq = self.advance(q, dq, u[n])
             x[n + 1] = np.concatenate([q, dq])
         return x + np.concatenate([1e-4 * self.noise.standard_normal((x.shape[0], 2)),
                                    np.zeros((x.shape[0], 2))], axis=1)
@@ -147,15 +152,9 @@ class FeedbackStictionPlant(StictionPlant):
         q, dq = self.x0[:2].copy(), self.x0[2:].copy()
         x[0] = self.x0 + noise[0]
         applied = np.empty_like(u)
-        h = self.ts / 20
         for n in range(u.shape[0]):
             applied[n] = u[n] if feedback is None else feedback.applied_input(n, x[n])
-            for _ in range(20):
-                penetration = np.maximum(np.abs(q) - self.stop, 0.0) * np.sign(q)
-                torque = (applied[n] - self.viscous * dq - self.coulomb * np.tanh(dq / self.creep)
-                          - 2e3 * penetration)
-                dq = dq + h * torque / self.inertia
-                q = q + h * dq
+            q, dq = self.advance(q, dq, applied[n])
             x[n + 1] = np.concatenate([q, dq]) + noise[n + 1]
         self.last_applied_input = applied
         return x
