@@ -249,25 +249,7 @@ def test_trust_region_shrinks_and_keeps_the_anchor_after_a_worse_trial():
     assert new.anchor == 0 and np.array_equal(new.anchor_input, state.anchor_input)
 
 
-def test_a_failed_step_inside_the_radius_shrinks_the_radius_to_a_quarter_of_the_step():
-    # Fletcher's rule: the model failed at the step's length, not at the radius it never used
-    reference = np.zeros((4, 1))
-    c = np.eye(1)
-    worse = np.vstack([np.zeros((1, 1)), 2 * np.ones((4, 1))])
-    state = _state_after_step(reference, np.ones((4, 1)), 8.0, predicted_cost=1.0, step_length=2.0)
-    new, rho = after_trial(state, 3, 2 * np.ones((4, 1)), worse, reference, c)
-    assert rho < 0.0
-    assert new.radius == pytest.approx(SHRINK_FACTOR * 2.0)
-    # a step that failed at the radius shrinks it by the same factor; a zero step (no length to
-    # scale) shrinks the radius rather than closing it
-    for step_length, expected in ((8.0, SHRINK_FACTOR * 8.0), (0.0, SHRINK_FACTOR * 8.0)):
-        state = _state_after_step(reference, np.ones((4, 1)), 8.0, predicted_cost=1.0,
-                                  step_length=step_length)
-        assert after_trial(state, 3, 2 * np.ones((4, 1)), worse, reference, c)[0].radius \
-            == pytest.approx(expected)
-
-
-def test_model_leaves_out_a_failed_step_outside_the_radius_but_learns_from_one_inside():
+def test_model_leaves_out_a_failed_long_step_but_learns_from_a_failed_short_one():
     anchor_u = np.ones((10, 1))
     state = initial_state(4, anchor_u, np.zeros((11, 1)))  # input scale 1, radius sqrt(10)
 

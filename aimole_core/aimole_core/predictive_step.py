@@ -20,15 +20,11 @@ iterate, with the paper's autonomous weights ``W, S``.
 Trust region over trials. ``||delta||_q`` measures the step in units of the last probe's RMS
 amplitude per input, so the first radius (the probe's own size) means "at most double what
 was tried". After each trial the ratio of measured to predicted reduction,
-``rho = (J_anchor - J_new) / (J_anchor - J_pred)``, updates the radius with Fletcher's rule
-(Practical Methods of Optimization, section 5.1): below ``1/4`` a quarter of the failed step's
-length, ``x2`` above ``3/4`` when the step used the radius. The model failed at the step's
-length, which can lie far inside the radius (the step stops where the model's optimum is):
-a quarter of the radius would let the next step fail the same way, as it did on the simulated
-SCARA when a 2 % change of torque near the solution tipped the joints' stick-slip. A trial
-that made the error worse is not built upon:
+``rho = (J_anchor - J_new) / (J_anchor - J_pred)``, updates the radius with the textbook rule
+(Nocedal & Wright, Algorithm 4.1: a quarter below ``1/4``, ``x2`` above
+``3/4`` when the step used the radius); a trial that made the error worse is not built upon:
 the next step starts again from the best trial so far (the *anchor*), and the model leaves out
-the data of a failed step while the radius is smaller than it (see :func:`model_trials`).
+the data of a failed long step (see :func:`model_trials`).
 None of these constants depends on the plant.
 """
 
@@ -60,7 +56,7 @@ FEEDBACK_SOLVER_ITERATIONS = 30
 #: First damping of the inner iteration, and its range (x10 on failure, /10 on success).
 FIRST_DAMPING = 1e-3
 DAMPING_RANGE = (1e-9, 1e9)
-#: Trust-region ratio thresholds and factors (Fletcher; Nocedal & Wright, Algorithm 4.1).
+#: Trust-region ratio thresholds and factors (Nocedal & Wright, Algorithm 4.1).
 SHRINK_BELOW, GROW_ABOVE = 0.25, 0.75
 SHRINK_FACTOR, GROW_FACTOR = 0.25, 2.0
 #: A step counts as "at the radius" above this share of it.
@@ -145,10 +141,7 @@ def after_trial(
     rho = (anchor_cost - new_cost) / predicted_reduction if predicted_reduction > 0.0 else float("-inf")
     radius = state.radius
     if rho < SHRINK_BELOW:
-        # a quarter of what failed (a zero step, which never happens but would leave no
-        # length to scale, shrinks the radius instead)
-        failed = state.step_length if state.step_length > 0.0 else radius
-        radius = SHRINK_FACTOR * min(radius, failed)
+        radius = SHRINK_FACTOR * radius
     elif rho > GROW_ABOVE and state.step_length >= AT_RADIUS * radius:
         radius = GROW_FACTOR * radius
     state = replace(state, radius=radius, predicted_cost=None)
@@ -163,11 +156,11 @@ def model_trials(improving: Sequence[Trial], others: Sequence[Trial], state: Tru
 
     The latest ``history`` among the trials that improved on their anchor (the probes count as
     such) and the other trials whose input lies within the (new) trust radius of the anchor's;
-    while there are fewer, the latest remaining others fill up. A trial that just failed lies
-    outside the radius it shrank to (a quarter of its step, :func:`after_trial`): its data come
-    from where the model was wrong (on a robot often another regime, e.g. an end stop) and
-    where the next, shorter step will not go. It comes back into the data once the radius has
-    grown over it again, when the steps go that far once more.
+    while there are fewer, the latest remaining others fill up. A trial that failed by going
+    too far lies outside the shrunken radius: its data come from where the model was wrong
+    (on a robot often another regime, e.g. an end stop) and where the next, shorter step will
+    not go. A failed short step lies inside and is kept: the model must learn what it got wrong
+    right next to the anchor, or it would propose the same step again.
 
     Parameters
     ----------
