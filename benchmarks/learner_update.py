@@ -141,12 +141,9 @@ def dense_comparison(num_samples: int, seed: int = 0) -> dict:
     import copy
     import importlib
 
-    from aimole_core.dynamics_model import GPDynamicsModel
-
     lifted = importlib.import_module("aimole_core.lifted_operator")
-    # hiding the fused one-point step makes every roll-out use the batched model step
-    fused = {name: getattr(GPDynamicsModel, name) for name in ("step_one", "measured_step")}
-    default_dense_max = lifted.DENSE_MAX_SAMPLES
+    rollout = importlib.import_module("aimole_core.rollout")
+    defaults = lifted.DENSE_MAX_SAMPLES, rollout.FUSED_MIN_SAMPLES
     params = ScaraParams()
     arm = ScaraArm(params, sample_time=SAMPLE_TIME, seed=seed)
     limits = np.array(params.torque_limits)
@@ -158,19 +155,15 @@ def dense_comparison(num_samples: int, seed: int = 0) -> dict:
     u = learner.next_input()
     x = arm.run_trial(u)
     result = {"n": num_samples}
-    for name, dense_max, steps in (("dense", 10**9, dict.fromkeys(fused)), ("operator", default_dense_max, fused)):
-        lifted.DENSE_MAX_SAMPLES = dense_max
-        for step_name, method in steps.items():
-            setattr(GPDynamicsModel, step_name, method)
+    for name, thresholds in (("dense", (10**9, 10**9)), ("operator", defaults)):
+        lifted.DENSE_MAX_SAMPLES, rollout.FUSED_MIN_SAMPLES = thresholds
         twin = copy.deepcopy(learner)
         start, cpu_start = time.perf_counter(), time.process_time()
         twin.observe(u, x)
         result[name] = {"seconds": time.perf_counter() - start, "cpu": time.process_time() - cpu_start,
                         "split": dict(twin.last_report.seconds)}
         result[name + "_input"] = twin.next_input()
-    lifted.DENSE_MAX_SAMPLES = default_dense_max
-    for step_name, method in fused.items():
-        setattr(GPDynamicsModel, step_name, method)
+    lifted.DENSE_MAX_SAMPLES, rollout.FUSED_MIN_SAMPLES = defaults
     dense_u, new_u = result.pop("dense_input"), result.pop("operator_input")
     result["relative_difference"] = float(np.linalg.norm(new_u - dense_u) / np.linalg.norm(dense_u))
     result["step_relative_difference"] = float(np.linalg.norm(new_u - dense_u)

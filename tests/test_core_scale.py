@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 lifted_module = importlib.import_module("aimole_core.lifted_operator")
+rollout_module = importlib.import_module("aimole_core.rollout")  # the package exports a function of that name
 from aimole_core import AIMOLE, MODES
-from aimole_core.dynamics_model import GPDynamicsModel
 from core_plants import NonlinearPlant3, one_blas_thread, single_blas_thread  # noqa: F401 (autouse fixture)
 
 N = 300
@@ -20,16 +20,6 @@ def reference_for(plant, num_samples):
     s = np.arange(1, num_samples + 1) / num_samples
     bump = np.sin(np.pi * s) ** 2
     return plant.c @ plant.x0 + np.stack([0.5 * bump, -0.4 * bump * np.cos(np.pi * s), 0.3 * bump], 1)
-
-
-FUSED_STEP = {name: getattr(GPDynamicsModel, name) for name in ("step_one", "measured_step")}
-
-
-def batched_model_step(monkeypatch, batched: bool) -> None:
-    """Roll-outs with the batched ``GPDynamicsModel.step`` (the fused one-point step hidden, as
-    for a model that has none) or with the fused step."""
-    for name, method in FUSED_STEP.items():
-        monkeypatch.setattr(GPDynamicsModel, name, None if batched else method)
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -46,11 +36,11 @@ def test_matrix_free_update_equals_the_dense_one_at_n_300(mode, monkeypatch):
         x = plant.run_trial(u)
         # the dense path: dense P and the batched model step in every roll-out
         monkeypatch.setattr(lifted_module, "DENSE_MAX_SAMPLES", 10**9)
-        batched_model_step(monkeypatch, True)
+        monkeypatch.setattr(rollout_module, "FUSED_MIN_SAMPLES", 10**9)
         dense_learner.observe(u, x)
         # the long-trial path: matrix-free P and the fused single-point step
         monkeypatch.setattr(lifted_module, "DENSE_MAX_SAMPLES", 0)
-        batched_model_step(monkeypatch, False)
+        monkeypatch.setattr(rollout_module, "FUSED_MIN_SAMPLES", 0)
         free_learner.observe(u, x)
         if dense_learner.phase == "learning":
             expected, got = dense_learner.next_input(), free_learner.next_input()
@@ -113,6 +103,7 @@ def test_fused_anchored_rollout_reproduces_the_trial_and_matches_the_batched_one
 
     model, _, trials = long_trial_model
     u, x = trials[-1]
+    monkeypatch.setattr(rollout_module, "FUSED_MIN_SAMPLES", 0)
     states, a0, b0 = anchored_rollout(model, x, u, np.zeros((1,) + u.shape))
     assert np.array_equal(states[0], x)  # exactly: the base comes from the same arithmetic
     # the shortcut for delta = 0 is what the loop gives for a step that rounds away
@@ -121,7 +112,7 @@ def test_fused_anchored_rollout_reproduces_the_trial_and_matches_the_batched_one
     assert np.array_equal(states_tiny, states) and np.array_equal(a_tiny, a0) and np.array_equal(b_tiny, b0)
     delta = 0.05 * np.sin(np.arange(u.shape[0])[:, None] * np.array([0.05, 0.02, 0.04]))[None]
     fused = anchored_rollout(model, x, u, delta)
-    batched_model_step(monkeypatch, True)
+    monkeypatch.setattr(rollout_module, "FUSED_MIN_SAMPLES", 10**9)
     batched = anchored_rollout(model, x, u, delta)
     for got, expected in zip(fused, batched):
         np.testing.assert_allclose(got, expected, rtol=1e-7, atol=1e-9)

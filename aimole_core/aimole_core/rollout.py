@@ -27,6 +27,12 @@ from .lifted_operator import LiftedJacobian, lifted_operator
 
 #: Steps per roll-out at which the GP variance is evaluated (interpolated in between).
 VARIANCE_POINTS = 128
+#: From this many samples on, single-trajectory roll-outs use the model's fused one-point step
+#: (``step_one``), about 4x faster per step. It rounds differently from the batched ``step``
+#: (relative 1e-11 on the simulated SCARA, where the DTC weights' sum cancels by 1e9), and the
+#: predictive mode's path over trials is that sensitive (docs/BENCHMARKS.md, "Update time"),
+#: so trials up to 3 s at 100 Hz keep the batched arithmetic and their measured results.
+FUSED_MIN_SAMPLES = 301
 
 
 class SteppableModel(Protocol):
@@ -185,10 +191,9 @@ def anchored_rollout(
     states = np.empty((count, num_samples + 1, m))
     states[:, 0] = x_measured[0]
     step_one = getattr(model, "step_one", None)
-    if count == 1 and step_one is not None:
-        # one trajectory (the predictive mode's iterations): the fused single-point step, about
-        # 4x faster per step than the batched one, and its base from the same arithmetic
-        # (remembered over the update's roll-outs)
+    if count == 1 and step_one is not None and num_samples >= FUSED_MIN_SAMPLES:
+        # one trajectory (the predictive mode's iterations): the fused single-point step, and
+        # its base from the same arithmetic (remembered over the update's roll-outs)
         base, a_measured, b_measured = model.measured_step(x_measured, u)
         if not np.any(deltas[0]):  # what the loop below would give, bit for bit
             states[0, 1:] = x_measured[1:]
@@ -234,7 +239,7 @@ def measured_linear_operator(
         Shape ``(O N, R N)``.
     """
     measured_step = getattr(model, "measured_step", None)
-    if measured_step is not None:
+    if measured_step is not None and u.shape[0] >= FUSED_MIN_SAMPLES:
         _, a, b = measured_step(x_measured, u)  # the roll-outs' arithmetic, remembered
     else:
         _, a, b = model.step(x_measured[:-1], u)
