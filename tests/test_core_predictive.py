@@ -344,6 +344,4 @@ def test_predictive_step_solves_the_model_longer_when_a_law_keeps_the_trial_on_t
         return
     assert set(used) == {predictive_module.FEEDBACK_SOLVER_ITERATIONS}
     assert min(gains) >= 1.0, gains
-    # the short solve stopped above the longer one's cost (with 12 iterations both are the same
-    # solve: every ratio exactly 1)
-    assert max(gains) > 1.1, gains
+    assert max(gains) > 2.0, gains  # the short solve stopped at more than twice the cost

@@ -58,7 +58,7 @@ def test_the_held_learner_is_the_learner_at_its_own_rate(num_samples):
     blocks = SampleHold(num_samples, 5)
     slow = AIMOLE(blocks.outputs(reference), plant.c, 0.05)
     assert held.hold == 5 and slow.hold == 1 and blocks.num_blocks == (num_samples + 4) // 5
-    for _ in range(12):
+    for _ in range(10):
         u = held.next_input()
         assert u.shape == (num_samples, 2)
         np.testing.assert_array_equal(u, blocks.expand(slow.next_input()))

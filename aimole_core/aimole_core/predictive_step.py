@@ -48,11 +48,12 @@ SOLVER_ITERATIONS = 12
 #: lifted map is badly conditioned (a mechanical plant's gain falls steeply with frequency),
 #: so its weak directions converge slowly at the damping the iteration settles at: after 12
 #: iterations the predicted cost was up to 9 times what 60 reach (simulated SCARA, family
-#: tuning members). With the law the trial follows the prediction, and 30 iterations learned
-#: better than 12 on the family's tuning members, and 60 no better than 30 there and on 40
-#: held-out members; open loop the longer solve steps further into where the model is wrong,
-#: and on the tuning members it was no better (docs/BENCHMARKS.md, "The inner solve").
-FEEDBACK_SOLVER_ITERATIONS = 30
+#: tuning members; on the stiction test plant 60 still stop up to 8 times above what 300
+#: reach). With the law the trial follows the prediction, and 60 learned better than 12 on
+#: the family's tuning members, then on 40 held-out ones; open loop the longer solve steps
+#: further into where the model is wrong, and on the tuning members it was no better
+#: (docs/BENCHMARKS.md, "The inner solve").
+FEEDBACK_SOLVER_ITERATIONS = 60
 #: First damping of the inner iteration, and its range (x10 on failure, /10 on success).
 FIRST_DAMPING = 1e-3
 DAMPING_RANGE = (1e-9, 1e9)
