@@ -126,15 +126,24 @@ class StictionPlant:
             q = q + h * dq
         return q, dq
 
-    def run_trial(self, u: np.ndarray) -> np.ndarray:
+    def simulate(self, u: np.ndarray, feedback=None):
+        """States measured over a trial (the angles carry the noise) and the input applied:
+        ``u`` itself, or with a feedback law its input at every measured state."""
         x = np.empty((u.shape[0] + 1, 4))
-        x[0] = self.x0
+        noise = np.concatenate([1e-4 * self.noise.standard_normal((x.shape[0], 2)),
+                                np.zeros((x.shape[0], 2))], axis=1)
         q, dq = self.x0[:2].copy(), self.x0[2:].copy()
+        x[0] = self.x0 + noise[0]
+        applied = np.empty_like(u)
         for n in range(u.shape[0]):
-            q, dq = self.advance(q, dq, u[n])
-            x[n + 1] = np.concatenate([q, dq])
-        return x + np.concatenate([1e-4 * self.noise.standard_normal((x.shape[0], 2)),
-                                   np.zeros((x.shape[0], 2))], axis=1)
+            applied[n] = u[n] if feedback is None else feedback.applied_input(n, x[n])
+            q, dq = self.advance(q, dq, applied[n])
+            x[n + 1] = np.concatenate([q, dq]) + noise[n + 1]
+        return x, applied
+
+    def run_trial(self, u: np.ndarray) -> np.ndarray:
+        # no feedback argument: ``learn`` runs this plant open loop
+        return self.simulate(u)[0]
 
 
 class FeedbackStictionPlant(StictionPlant):
@@ -146,17 +155,7 @@ class FeedbackStictionPlant(StictionPlant):
         self.last_applied_input = None
 
     def run_trial(self, u: np.ndarray, feedback=None) -> np.ndarray:
-        x = np.empty((u.shape[0] + 1, 4))
-        noise = np.concatenate([1e-4 * self.noise.standard_normal((x.shape[0], 2)),
-                                np.zeros((x.shape[0], 2))], axis=1)
-        q, dq = self.x0[:2].copy(), self.x0[2:].copy()
-        x[0] = self.x0 + noise[0]
-        applied = np.empty_like(u)
-        for n in range(u.shape[0]):
-            applied[n] = u[n] if feedback is None else feedback.applied_input(n, x[n])
-            q, dq = self.advance(q, dq, applied[n])
-            x[n + 1] = np.concatenate([q, dq]) + noise[n + 1]
-        self.last_applied_input = applied
+        x, self.last_applied_input = self.simulate(u, feedback)
         return x
 
 
