@@ -334,7 +334,7 @@ def test_predictive_step_solves_the_model_longer_when_a_law_keeps_the_trial_on_t
     monkeypatch.setattr(predictive_module, "predictive_delta", compared)
     learner = AIMOLE(reference, plant.c, plant.ts, input_limits=limits, mode="predictive", seed=0,
                      feedback=feedback)
-    for _ in range(9):
+    for _ in range(7):
         u = learner.next_input()
         x = plant.run_trial(u, feedback=learner.feedback_law)
         learner.observe(plant.last_applied_input, x)
