@@ -345,31 +345,3 @@ def test_predictive_step_solves_the_model_longer_when_a_law_keeps_the_trial_on_t
     assert set(used) == {predictive_module.FEEDBACK_SOLVER_ITERATIONS}
     assert min(gains) >= 1.0, gains
     assert max(gains) > 2.0, gains  # the short solve stopped at more than twice the cost
-
-
-def test_a_feedback_law_may_take_back_the_whole_step_it_runs_around():
-    """The law's correction bound covers the step's own largest change per input, so where
-    the plant leaves the prediction the law can return the input to the anchor's (the input
-    the trials vetted) rather than saturate part of the way there; on the friction plant the
-    radius shared over the trial is the smaller of the two on the early, long steps."""
-    from core_plants import FeedbackStictionPlant
-
-    plant = FeedbackStictionPlant()
-    t = np.arange(1, 61) / 60
-    reference = np.stack([0.5 * np.sin(np.pi * t) ** 2, -0.3 * np.sin(np.pi * t) ** 2], 1)
-    limits = (np.array([-20.0, -10.0]), np.array([20.0, 10.0]))
-    learner = AIMOLE(reference, plant.c, plant.ts, input_limits=limits, mode="predictive", seed=0,
-                     feedback=True)
-    covered, shared_smaller = 0, 0
-    for _ in range(7):
-        u, law = learner.next_input(), learner.feedback_law
-        if law is not None:
-            state = learner.rule.state
-            change = np.abs(u - state.anchor_input).max(axis=0)
-            shared = state.input_scale * state.radius / np.sqrt(u.size)
-            assert np.all(law.correction_limit >= change)
-            covered += 1
-            shared_smaller += bool(np.any(shared < change))
-        x = plant.run_trial(u, feedback=law)
-        learner.observe(plant.last_applied_input, x)
-    assert covered >= 3 and shared_smaller >= 1, (covered, shared_smaller)

@@ -2,12 +2,10 @@
 
 A feedback law (:class:`.FeedbackLaw`) corrects the feedforward by ``-K_n (x(n) - x_pred(n))``
 per sample. The correction is an input change the model has not vetted, so the step rule
-bounds it by its trust region (:meth:`.StepRule.feedback_bound`; the predictive rule by the
-larger of its radius and the step's own change, so the law can always take the step back to
-the anchor's vetted input). The trust radius alone ties the feedback's authority to how well
-the *feedforward* steps are predicted: under a disturbance that differs every trial, trials
-keep coming out worse than predicted, the radius shrinks, and the feedback is reined in
-exactly when it is needed (measured on the simulated SCARA with a
+bounds it by its trust region (:meth:`.StepRule.feedback_bound`). That bound alone ties the
+feedback's authority to how well the *feedforward* steps are predicted: under a disturbance
+that differs every trial, trials keep coming out worse than predicted, the radius shrinks, and
+the feedback is reined in exactly when it is needed (measured on the simulated SCARA with a
 drifting heartbeat: the tip error grew from 0.2-0.4 mm on trial 10 to 6-13 mm on trial 15,
 docs/BENCHMARKS.md).
 

@@ -195,10 +195,9 @@ class FeedbackLaw:
         :func:`margin_ratio` of the design (``nan`` if unknown).
     correction_limit : ndarray, shape (R,), or None
         Largest feedback correction per input and sample (``None``: unbounded). The learner
-        sets it from its step rule (:meth:`.StepRule.feedback_bound`: the correction is an
-        input change the model has not vetted, like a step; the predictive rule allows the
-        larger of its trust radius and the step's own change, so that the law can take the
-        step back) and from the deviations earlier trials measured (:mod:`.correction_bound`).
+        sets it from its step rule's trust region (:meth:`.StepRule.feedback_bound`: the
+        correction is an input change the model has not vetted, like a step) and from the
+        deviations earlier trials measured (:mod:`.correction_bound`).
     """
 
     gains: np.ndarray

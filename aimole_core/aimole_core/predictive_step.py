@@ -84,8 +84,6 @@ class TrustState:
         Model's cost of the last proposed step.
     step_length : float
         ``||delta||_q`` of the last proposed step.
-    step_change : ndarray, shape (R,), or None
-        Largest ``|u_next - u_anchor|`` per input of the last proposed step.
     """
 
     anchor: int
@@ -96,7 +94,6 @@ class TrustState:
     output_weights: Optional[np.ndarray] = None
     predicted_cost: Optional[float] = None
     step_length: float = 0.0
-    step_change: Optional[np.ndarray] = None
 
 
 def step_norm(delta: np.ndarray, input_scale: np.ndarray) -> float:
@@ -332,21 +329,14 @@ class PredictiveRule(StepRule):
         return model_trials(self.improving, self.others, self.state, HISTORY_LENGTH)
 
     def feedback_bound(self, problem: LearningProblem) -> Optional[np.ndarray]:
-        # the larger of two, per input: the trust radius shared equally by every sample and
-        # input (a correction within it keeps ||delta_fb||_q <= radius, so a shrinking radius
-        # reins in a feedback that regulates to a wrong prediction), and the step's own
-        # largest change, so that the law can take back the step wherever the plant leaves
-        # the prediction, back to the anchor's input, the one the trials have vetted (four
-        # wild trials of held-out members, eps 2.1-10.8, ran a law clipped below that; replayed
-        # with it they came out at 0.024-0.55, each better than its anchor: docs/BENCHMARKS.md,
-        # "The feedback's bound"); the learner raises this to the deviation its best trial
-        # with a law measured (.correction_bound)
+        # the trust radius shared equally by every sample and input: a correction within it
+        # keeps ||delta_fb||_q <= radius, so a shrinking radius (failed steps) also reins in
+        # a feedback that regulates to a wrong prediction; the learner raises it to the
+        # deviation its best trial with a law measured (.correction_bound)
         if self.state is None:
             return None
         size = self.state.anchor_input.size
-        shared = self.state.input_scale * self.state.radius / np.sqrt(size)
-        change = self.state.step_change
-        return shared if change is None else np.maximum(shared, change)
+        return self.state.input_scale * self.state.radius / np.sqrt(size)
 
     def propose(self, problem: LearningProblem, model: GPDynamicsModel,
                 trials: Sequence[Trial]) -> Proposal:
@@ -383,8 +373,7 @@ class PredictiveRule(StepRule):
         # the solver's iterates are projected into the limits; this guards rounding
         u_next = problem.clip(state.anchor_input + delta)
         self.state = replace(state, output_weights=w_bar, predicted_cost=predicted_cost,
-                             step_length=step_norm(delta, state.input_scale),
-                             step_change=np.abs(u_next - state.anchor_input).max(axis=0))
+                             step_length=step_norm(delta, state.input_scale))
         report = PredictiveReport(damping, problem.at_limits(u_next), seconds,
                                   problem.output_of(state.anchor_states), predicted_next,
                                   trust_radius=state.radius, ratio=self.ratio,
