@@ -169,6 +169,21 @@ def test_a_law_applies_its_gains_within_the_limits_and_refuses_bad_gains():
     bounded = FeedbackLaw(gains, states, feedforward, correction_limit=np.array([0.05, 0.05]))
     np.testing.assert_allclose(bounded.applied_input(0, np.array([0.01, 0, 0, 0])), [0.45, 0.5])
     np.testing.assert_allclose(bounded.applied_input(0, np.array([-0.01, 0, 0, 0])), [0.55, 0.5])
+    # with a fallback input the correction may also go back to it, and beyond only by c
+    fallback = np.array([[0.5, 0.5], [0.2, 0.9], [0.5, 0.5]])
+    boxed = FeedbackLaw(gains, states, feedforward, correction_limit=np.array([0.05, 0.05]),
+                        fallback_input=fallback)
+    np.testing.assert_allclose(boxed.correction_window(1), ([-0.35, -0.05], [0.05, 0.45]))
+    np.testing.assert_allclose(boxed.applied_input(1, np.array([0.002, 0, 0, 0])), [0.3, 0.5])
+    np.testing.assert_allclose(boxed.applied_input(1, np.array([0.01, 0, 0, 0])), [0.15, 0.5])
+    np.testing.assert_allclose(boxed.applied_input(1, np.array([-0.01, 0, 0, 0])), [0.55, 0.5])
+    np.testing.assert_allclose(boxed.applied_input(0, np.array([0.01, 0, 0, 0])), [0.45, 0.5])
+    free = FeedbackLaw(gains, states, feedforward, fallback_input=fallback)  # no limit: unbounded
+    np.testing.assert_allclose(free.applied_input(1, np.array([0.01, 0, 0, 0])), [-0.5, 0.5])
+    with pytest.raises(ValueError, match="fallback_input must have"):
+        FeedbackLaw(gains, states, feedforward, fallback_input=fallback[:2])
+    with pytest.raises(ValueError, match="fallback input are not all finite"):
+        FeedbackLaw(gains, states, feedforward, fallback_input=np.full((3, 2), np.inf)).check()
     law.check(np.full(4, 1e-3))  # 0.1 of a range of 2: plausible
     with pytest.raises(ValueError, match="implausibly large"):
         law.check(np.full(4, 0.05))  # one sigma would demand 5 of a range of 2
@@ -240,11 +255,15 @@ def test_learning_with_feedback_converges_and_learns_from_the_applied_input():
     assert eps[-1] < 0.05, eps
     laws = [law for law in result.feedback if law is not None]
     assert laws and all(law.spectral_radius < 1.0 for law in laws)
-    # the predictive rule bounds every correction by its trust region's share per sample
+    # the predictive rule bounds every correction by its trust region's share per sample,
+    # beyond the window between the feedforward and its anchor: an earlier trial's input
     assert all(law.correction_limit is not None and np.all(law.correction_limit > 0) for law in laws)
-    for law, u_ff, u in zip(result.feedback, result.feedforward, result.inputs):
+    for j, (law, u_ff, u) in enumerate(zip(result.feedback, result.feedforward, result.inputs)):
         if law is not None:
-            assert np.all(np.abs(u - u_ff) <= law.correction_limit + 1e-12)
+            anchor = law.fallback_input
+            assert any(np.array_equal(anchor, earlier) for earlier in result.inputs[:j])
+            assert np.all(u >= np.minimum(anchor, u_ff) - law.correction_limit - 1e-12)
+            assert np.all(u <= np.maximum(anchor, u_ff) + law.correction_limit + 1e-12)
     assert all(np.all(np.isfinite(law.gains)) for law in laws)
     for law, u_ff, u in zip(result.feedback, result.feedforward, result.inputs):
         if law is not None:

@@ -101,7 +101,11 @@ def test_with_feedback_the_law_runs_at_the_controllers_rate():
                                                                    feedforward.shape))
     for law, u_ff, u in zip(result.feedback, result.feedforward, result.inputs):
         if law is not None:
-            assert np.all(np.abs(u - u_ff) <= law.correction_limit + 1e-12)
+            # the fallback (the anchor's block means) held per block like the feedforward
+            fallback = law.fallback_input.reshape(50, 5, 2)
+            np.testing.assert_array_equal(fallback, np.broadcast_to(fallback[:, :1], fallback.shape))
+            assert np.all(u >= np.minimum(law.fallback_input, u_ff) - law.correction_limit - 1e-12)
+            assert np.all(u <= np.maximum(law.fallback_input, u_ff) + law.correction_limit + 1e-12)
     eps = result.normalized_errors
     assert eps[-1] < 0.05 and max(eps) < 1.5, eps
 

@@ -62,11 +62,23 @@ def _pd_law(stiffness, damping, target, feedforward, correction_limit=None, limi
 
 
 def _by_hand(law: FeedbackLaw, states: np.ndarray, limits: np.ndarray) -> np.ndarray:
-    """``clip(u_ff + clip(-K_n (x_n - x_pred_n), +-c), +-limits)`` for every sample."""
+    """``clip(u_ff + clip(-K_n (x_n - x_pred_n), lo_n, hi_n), +-limits)`` for every sample: the
+    window ``+-c`` widened to reach the fallback input ``a_n`` if the law has one."""
     correction = -np.einsum("nrm,nm->nr", law.gains, states[:-1] - law.states[:-1])
     if law.correction_limit is not None:
-        correction = np.clip(correction, -law.correction_limit, law.correction_limit)
+        back = (np.zeros_like(law.feedforward) if law.fallback_input is None
+                else law.fallback_input - law.feedforward)
+        correction = np.clip(correction, np.minimum(back, 0.0) - law.correction_limit,
+                             np.maximum(back, 0.0) + law.correction_limit)
     return np.clip(law.feedforward + correction, -limits, limits)
+
+
+def _law_of(msg, count: int, gains: np.ndarray, feedforward: np.ndarray) -> FeedbackLaw:
+    """The law of a recorded ``InputTrajectory``, decoded by hand from its flat fields."""
+    limit, fallback = (np.array(msg.feedback_correction_limit), np.array(msg.feedback_fallback))
+    return FeedbackLaw(gains, np.array(msg.feedback_states).reshape(count + 1, 4), feedforward,
+                       correction_limit=limit if limit.size else None,
+                       fallback_input=fallback.reshape(count, 2) if fallback.size else None)
 
 
 # -- the law in the message ------------------------------------------------------------------
@@ -76,7 +88,8 @@ def _distinct_law(count: int = 3) -> FeedbackLaw:
     gains = np.arange(count * 2 * 4, dtype=float).reshape(count, 2, 4) + 0.5
     states = 100.0 + np.arange((count + 1) * 4, dtype=float).reshape(count + 1, 4)
     return FeedbackLaw(gains, states, np.arange(count * 2, dtype=float).reshape(count, 2),
-                       correction_limit=np.array([3.0, 4.0]))
+                       correction_limit=np.array([3.0, 4.0]),
+                       fallback_input=-np.arange(count * 2, dtype=float).reshape(count, 2) - 7.0)
 
 
 def test_the_law_travels_in_the_input_message_matched_by_name():
@@ -95,6 +108,7 @@ def test_the_law_travels_in_the_input_message_matched_by_name():
                 assert got.feedback.gains[n, r, m] == law.gains[n, JOINTS.index(joint), STATES.index(state)]
     np.testing.assert_array_equal(got.feedback.states, law.states[:, [STATES.index(s) for s in states]])
     np.testing.assert_array_equal(got.feedback.correction_limit, [4.0, 3.0])
+    np.testing.assert_array_equal(got.feedback.fallback_input, law.fallback_input[:, ::-1])
     np.testing.assert_array_equal(got.feedback.feedforward, got.inputs)
 
 
@@ -102,7 +116,7 @@ def test_an_input_without_a_law_has_empty_feedback_fields_and_stays_feedforward_
     inputs = np.ones((4, 2))
     msg = input_trajectory_to_msg(InputTrajectoryData(0, "m", JOINTS, SAMPLE_TIME, inputs, "x", 0))
     assert not (msg.feedback_state_names or len(msg.feedback_gains) or len(msg.feedback_states)
-                or len(msg.feedback_correction_limit))
+                or len(msg.feedback_correction_limit) or len(msg.feedback_fallback))
     data = input_trajectory_from_msg(msg, JOINTS, STATES)
     assert data.feedback is None and data.state_names == ()
     np.testing.assert_array_equal(TrialTorques.of(data, TORQUE_LIMITS).along(np.zeros((5, 4))), inputs)
@@ -122,6 +136,7 @@ def _message(**changes) -> InputTrajectory:
     ({"feedback_states": [1.0] * 12}, "feedback states have 12 values, expected 4 samples x 4 states"),
     ({"feedback_correction_limit": [1.0]}, "feedback correction limit has 1 values, expected 0 or 2"),
     ({"feedback_correction_limit": [1.0, -2.0]}, "correction_limit must be >= 0"),
+    ({"feedback_fallback": [1.0] * 5}, "feedback fallback has 5 values, expected 0 or 3 samples x 2 inputs"),
     ({"feedback_state_names": []}, "feedback state names are empty"),
     ({"feedback_state_names": ["a", "b", "c", "d"]}, "feedback state names"),
 ])
@@ -325,11 +340,8 @@ def test_the_recorded_applied_torques_are_the_law_at_the_recorded_states(feedbac
     for topic, msg in messages:
         if topic == "/aimole/input_trajectory" and len(msg.feedback_gains):
             assert list(msg.input_names) == list(JOINTS) and list(msg.feedback_state_names) == list(STATES)
-            laws[msg.trial_index] = FeedbackLaw(
-                np.array(msg.feedback_gains).reshape(COUNT, 2, 4),
-                np.array(msg.feedback_states).reshape(COUNT + 1, 4),
-                np.array(msg.data).reshape(COUNT, 2),
-                correction_limit=np.array(msg.feedback_correction_limit) if len(msg.feedback_correction_limit) else None)
+            laws[msg.trial_index] = _law_of(msg, COUNT, np.array(msg.feedback_gains).reshape(COUNT, 2, 4),
+                                            np.array(msg.data).reshape(COUNT, 2))
         elif topic == "/aimole/trial_result":
             results[msg.trial_index] = msg
         elif topic == "/effort_controller/commands":
@@ -338,6 +350,9 @@ def test_the_recorded_applied_torques_are_the_law_at_the_recorded_states(feedbac
     # the learner refuses would be sent without: measured, none is on this run)
     assert len(laws) >= 2 and set(laws) <= set(range(2, FEEDBACK_TRIALS)), sorted(laws)
     for index, law in laws.items():
+        # the predictive rule's law may take the input back to its anchor: an earlier trial's
+        assert any(np.array_equal(law.fallback_input, np.array(results[k].input).reshape(COUNT, 2))
+                   for k in results if k < index)
         msg = results[index]
         applied = np.array(msg.input).reshape(COUNT, 2)
         states = np.array(msg.states).reshape(COUNT + 1, 4)
@@ -375,10 +390,7 @@ def test_a_law_learned_at_the_learners_rate_runs_every_controller_sample_and_ver
         # every sample from the state just measured
         np.testing.assert_array_equal(gains[:, 0], gains[:, 1])
         np.testing.assert_array_equal(feedforward[:, 0], feedforward[:, 1])
-        law = FeedbackLaw(gains.reshape(count, 2, 4), np.array(msg.feedback_states).reshape(count + 1, 4),
-                          feedforward.reshape(count, 2),
-                          correction_limit=(np.array(msg.feedback_correction_limit)
-                                            if len(msg.feedback_correction_limit) else None))
+        law = _law_of(msg, count, gains.reshape(count, 2, 4), feedforward.reshape(count, 2))
         result = results[index]
         applied = np.array(result.input).reshape(count, 2)
         np.testing.assert_allclose(applied, _by_hand(law, np.array(result.states).reshape(count + 1, 4),
@@ -449,16 +461,18 @@ def test_a_learned_law_is_kept_exactly_and_read_back_in_the_arms_joint_order(tmp
     path = tmp_path / f"motion{LAW_SUFFIX}"
     read, states = read_learned_law(path, JOINTS, SAMPLE_TIME, 3)
     assert states == STATES
-    for name in ("gains", "states", "feedforward", "correction_limit"):
+    for name in ("gains", "states", "feedforward", "correction_limit", "fallback_input"):
         np.testing.assert_array_equal(getattr(read, name), getattr(law, name))
     swapped, _ = read_learned_law(path, JOINTS[::-1], SAMPLE_TIME, 3)
     np.testing.assert_array_equal(swapped.gains, law.gains[:, ::-1, :])
     np.testing.assert_array_equal(swapped.feedforward, law.feedforward[:, ::-1])
     np.testing.assert_array_equal(swapped.correction_limit, law.correction_limit[::-1])
-    unbounded = dataclasses.replace(law, correction_limit=None)
+    np.testing.assert_array_equal(swapped.fallback_input, law.fallback_input[:, ::-1])
+    unbounded = dataclasses.replace(law, correction_limit=None, fallback_input=None)
     write_learned_law(LearnedInput("free", 0, SAMPLE_TIME, JOINTS, applied, unbounded, STATES),
                       tmp_path / "free.npz")
-    assert read_learned_law(tmp_path / "free.npz", JOINTS, SAMPLE_TIME, 3)[0].correction_limit is None
+    free = read_learned_law(tmp_path / "free.npz", JOINTS, SAMPLE_TIME, 3)[0]
+    assert free.correction_limit is None and free.fallback_input is None
 
 
 @pytest.mark.parametrize("spoil, message", [

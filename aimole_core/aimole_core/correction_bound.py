@@ -21,6 +21,15 @@ whose correction made things worse never becomes the best one, so a loop that di
 plant (its demand growing with its own action) cannot raise its authority by diverging. The bound of
 the next trial is the larger of the trust region's and the measured one
 (:func:`correction_bound`).
+
+The bound limits how far the law may push the input *beyond* the step and its anchor, not how
+far it may take the step back: the law may always return the input to the anchor's
+(:attr:`.FeedbackLaw.fallback_input`, :meth:`.StepRule.feedback_fallback`). A step the model
+predicted well can fail on the plant (held-out member 1007 of the randomised family, trial 5:
+predicted eps 0.017, 20.6 with the feedforward alone); the law then regulates the arm back
+towards the prediction, which can need most of the step undone, per sample far beyond a bound
+shared over the trial (there: a step change of up to 22.65 N m against a bound of 2.61 N m).
+Beyond the anchor's input and the step's, a law that diverges stays within the bound.
 """
 
 from __future__ import annotations

@@ -172,8 +172,14 @@ def closed_loop_report(a: np.ndarray, b: np.ndarray, gains: np.ndarray) -> Tuple
 
 @dataclass(frozen=True)
 class FeedbackLaw:
-    """``u(n) = clip(u_ff(n) + clip(-K_n (x(n) - x_pred(n)), +-c), limits)``: what a plant applies
-    per sample (``c`` the optional per-sample bound of the correction).
+    """``u(n) = clip(u_ff(n) + clip(-K_n (x(n) - x_pred(n)), lo_n, hi_n), limits)``: what a plant
+    applies per sample.
+
+    The correction's window is ``lo_n = min(0, a_n - u_ff(n)) - c`` and ``hi_n = max(0, a_n -
+    u_ff(n)) + c`` with ``c`` the optional bound per input and ``a_n`` the optional fallback
+    input: the law may always take the input back to ``a_n`` (the input of the trial the model
+    was last verified on) and beyond either end by at most ``c``. Without a fallback the window
+    is ``+-c``; without ``c`` it is unbounded.
 
     Attributes
     ----------
@@ -198,6 +204,13 @@ class FeedbackLaw:
         sets it from its step rule's trust region (:meth:`.StepRule.feedback_bound`: the
         correction is an input change the model has not vetted, like a step) and from the
         deviations earlier trials measured (:mod:`.correction_bound`).
+    fallback_input : ndarray, shape (N, R), or None
+        ``a_n``: an input the correction may always move the feedforward back to, whatever
+        ``correction_limit`` (the step rule's :meth:`.StepRule.feedback_fallback`: its anchor).
+        A step the model predicted well can still fail on the plant; the law then regulates
+        the arm back towards the prediction, which on a trial the model got wrong can need the
+        whole step undone, far beyond a bound shared over the trial, while a law pushing
+        *beyond* both inputs stays within ``c``. Ignored without ``correction_limit``.
     """
 
     gains: np.ndarray
@@ -210,6 +223,7 @@ class FeedbackLaw:
     horizon: int = 0
     margin: float = float("nan")
     correction_limit: Optional[np.ndarray] = None
+    fallback_input: Optional[np.ndarray] = None
 
     def __post_init__(self) -> None:
         gains = np.array(self.gains, dtype=float)
@@ -235,6 +249,13 @@ class FeedbackLaw:
             if np.any(limit < 0.0) or np.any(np.isnan(limit)):
                 raise ValueError(f"correction_limit must be >= 0, got {self.correction_limit!r}")
             object.__setattr__(self, "correction_limit", limit)
+        if self.fallback_input is not None:
+            fallback = np.array(self.fallback_input, dtype=float)
+            if fallback.shape != feedforward.shape:
+                raise ValueError(f"fallback_input must have the feedforward's shape "
+                                 f"{feedforward.shape}, got {fallback.shape}")
+            fallback.setflags(write=False)
+            object.__setattr__(self, "fallback_input", fallback)
 
     @property
     def num_samples(self) -> int:
@@ -245,11 +266,33 @@ class FeedbackLaw:
         """The input of sample ``n`` for the measured state ``x_n`` (shape ``(R,)``)."""
         correction = -self.gains[n] @ (np.asarray(x_n, dtype=float) - self.states[n])
         if self.correction_limit is not None:
-            correction = np.clip(correction, -self.correction_limit, self.correction_limit)
+            low, high = self.correction_window(n)
+            correction = np.clip(correction, low, high)
         u = self.feedforward[n] + correction
         if self.input_limits is not None:
             u = np.clip(u, self.input_limits[0], self.input_limits[1])
         return u
+
+    def correction_window(self, n: int) -> Tuple[np.ndarray, np.ndarray]:
+        """``(lo_n, hi_n)``: the bounds of the correction at sample ``n`` (class notes).
+
+        Parameters
+        ----------
+        n : int
+
+        Returns
+        -------
+        (ndarray, ndarray), each shape (R,)
+            ``(-inf, inf)`` without :attr:`correction_limit`.
+        """
+        if self.correction_limit is None:
+            inf = np.full(self.feedforward.shape[1], np.inf)
+            return -inf, inf
+        if self.fallback_input is None:
+            return -self.correction_limit, self.correction_limit
+        back = self.fallback_input[n] - self.feedforward[n]
+        return (np.minimum(back, 0.0) - self.correction_limit,
+                np.maximum(back, 0.0) + self.correction_limit)
 
     def check(self, state_noise: Optional[np.ndarray] = None,
               input_limits: InputLimits = None) -> None:
@@ -271,8 +314,10 @@ class FeedbackLaw:
             case) already spans the whole input range only feeds measurement noise to the
             motors.
         """
-        for name, array in (("gains", self.gains), ("states", self.states),
-                            ("feedforward", self.feedforward)):
+        arrays = [("gains", self.gains), ("states", self.states), ("feedforward", self.feedforward)]
+        if self.fallback_input is not None:
+            arrays.append(("fallback input", self.fallback_input))
+        for name, array in arrays:
             if not np.all(np.isfinite(array)):
                 raise ValueError(f"feedback law refused: its {name} are not all finite")
         limits = input_limits if input_limits is not None else self.input_limits

@@ -42,7 +42,7 @@ from __future__ import annotations
 import copy
 import inspect
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Type, Union
 
 import numpy as np
@@ -465,7 +465,8 @@ class AIMOLE:
                 feedback_start = time.perf_counter()
                 bound = correction_bound(rule.feedback_bound(problem), best_trial_bound(
                     measured_bounds, self.normalized_errors + [eps]))
-                law, refusal = self._design_law(proposal, model, trials, state_noise, bound)
+                law, refusal = self._design_law(proposal, model, trials, state_noise, bound,
+                                                rule.feedback_fallback(problem))
                 proposal.feedback = law
                 if law is not None:
                     law = self._blocks.expand_law(law)  # applied at the controller's rate
@@ -524,10 +525,11 @@ class AIMOLE:
         return count
 
     def _design_law(self, proposal: Proposal, model: GPDynamicsModel, trials: Sequence[Trial],
-                    state_noise: Optional[np.ndarray], bound: Optional[np.ndarray]
+                    state_noise: Optional[np.ndarray], bound: Optional[np.ndarray],
+                    fallback: Optional[np.ndarray] = None
                     ) -> Tuple[Optional[FeedbackLaw], Optional[str]]:
-        """The LQR law around the proposal (its correction within ``bound``), or ``None`` and
-        why it was refused."""
+        """The LQR law around the proposal (its correction within ``bound`` of the window
+        between the proposal and ``fallback``), or ``None`` and why it was refused."""
         states = proposal.predicted_states
         if states is None:
             # rules that make no state prediction: the last trial plus the model's change
@@ -541,6 +543,8 @@ class AIMOLE:
                 linear = model.linear_only() if getattr(model, "linear_mean", False) else model
                 law = design_feedback(linear, states, proposal.input, self.output_matrix,
                                       self.input_limits, correction_limit=bound)
+                if fallback is not None:
+                    law = replace(law, fallback_input=fallback)
             if not (law.spectral_radius < 1.0 and np.isfinite(law.transient_gain)):
                 # a loop the model itself calls unstable is never sent to the plant
                 raise ValueError(f"feedback law refused: the closed loop is not stable on the "

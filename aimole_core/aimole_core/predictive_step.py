@@ -338,6 +338,10 @@ class PredictiveRule(StepRule):
         size = self.state.anchor_input.size
         return self.state.input_scale * self.state.radius / np.sqrt(size)
 
+    def feedback_fallback(self, problem: LearningProblem) -> Optional[np.ndarray]:
+        # the anchor: the input the step starts from, the best the arm has shown
+        return None if self.state is None else self.state.anchor_input
+
     def propose(self, problem: LearningProblem, model: GPDynamicsModel,
                 trials: Sequence[Trial]) -> Proposal:
         state = self.state

@@ -142,10 +142,11 @@ class SampleHold:
         -------
         FeedbackLaw
             ``N`` samples: the block's gains and feedforward, the predicted states interpolated
-            between the knots; the design's report (stability, weights, bound) unchanged.
+            between the knots, the fallback input held like the feedforward; the design's report (stability, weights, bound) unchanged.
         """
         if self.hold == 1:
             return law
+        fallback = None if law.fallback_input is None else self.expand(law.fallback_input)
         return dataclasses.replace(law, gains=self.expand(law.gains),
                                    states=self.interpolate_states(law.states),
-                                   feedforward=self.expand(law.feedforward))
+                                   feedforward=self.expand(law.feedforward), fallback_input=fallback)

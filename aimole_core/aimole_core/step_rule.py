@@ -231,6 +231,24 @@ class StepRule(ABC):
         """
         return None
 
+    def feedback_fallback(self, problem: LearningProblem) -> Optional[np.ndarray]:
+        """The input a feedback correction may always return to (:attr:`.FeedbackLaw.fallback_input`).
+
+        A rule that steps from a verified input (an anchor) names it: the law may then undo the
+        step where the arm leaves the prediction, and pushes beyond the step and the anchor
+        only within :meth:`feedback_bound`.
+
+        Parameters
+        ----------
+        problem : LearningProblem
+
+        Returns
+        -------
+        ndarray, shape (N, R), or None
+            ``None`` (the default): the correction stays within :meth:`feedback_bound` alone.
+        """
+        return None
+
     def describe(self) -> str:
         """One line for logs: the rule's name."""
         return self.name or type(self).__name__

@@ -3,16 +3,17 @@
 Pure functions of numbers (no ROS), called by the trial manager. At sample ``n``, from the
 state ``x(n)`` it has just received, the streaming node commands::
 
-    u(n) = clip(u_ff(n) + clip(-K_n (x(n) - x_pred(n)), -c, c), -torque_limits, torque_limits)
+    u(n) = clip(u_ff(n) + clip(-K_n (x(n) - x_pred(n)), lo(n), hi(n)), -torque_limits, torque_limits)
 
-(``c`` the law's correction limit, if any), computed by
+(the window ``lo(n), hi(n)`` from the law's correction limit and fallback input, if any:
+:meth:`aimole_core.FeedbackLaw.correction_window`), computed by
 :meth:`aimole_core.FeedbackLaw.applied_input`, the same arithmetic the learner expects and the
 simulator applies, with the node's own torque limits. ``TrialResult.input`` records ``u``.
 
 A law is refused before the trial (:func:`feedback_refusal`) when it would not be safe to run:
 
-* a gain or a predicted state is not finite, or the gains do not fit the arm's joints (a
-  negative or NaN correction limit is refused when the message is decoded);
+* a gain, a predicted state or a fallback input is not finite, or the gains do not fit the
+  arm's joints (a negative or NaN correction limit is refused when the message is decoded);
 * its predicted trajectory leaves the allowed joint range (the law would pull the arm there);
 * its gains are implausibly large: a deviation of :data:`PLAUSIBLE_RESOLUTION` of each joint's
   allowed range in every position, and that deviation per sample time in every velocity (the
@@ -90,7 +91,10 @@ def feedback_refusal(law: FeedbackLaw | None, limits: SafetyLimits,
     if law.gains.shape[1:] != (joints, 2 * joints):
         return (f"feedback law refused: gains of shape {law.gains.shape[1:]} per sample, expected "
                 f"({joints}, {2 * joints}) for joints {list(limits.joint_names)}")
-    for what, values in (("gains", law.gains), ("predicted states", law.states)):
+    checked = [("gains", law.gains), ("predicted states", law.states)]
+    if law.fallback_input is not None:
+        checked.append(("fallback inputs", law.fallback_input))
+    for what, values in checked:
         if not np.all(np.isfinite(values)):
             n = int(np.argwhere(~np.isfinite(values))[0][0])
             return f"feedback law refused: its {what} are not finite (sample {n})"

@@ -34,7 +34,8 @@ def law_problems(recorded: FeedbackLaw | None, rerun: FeedbackLaw | None,
     recorded, rerun : aimole_core.FeedbackLaw or None
         The law of the bag and the one the offline learner designed (None: no law).
     tolerance : float
-        Largest accepted absolute difference of any gain, state or correction limit.
+        Largest accepted absolute difference of any gain, state, correction limit or fallback
+        input.
 
     Returns
     -------
@@ -46,7 +47,7 @@ def law_problems(recorded: FeedbackLaw | None, rerun: FeedbackLaw | None,
         return [f"feedback law {'not ' if recorded is None else ''}recorded, "
                 f"{'none' if rerun is None else 'one'} in the re-run"]
     problems = []
-    for what in ("gains", "states", "correction_limit"):
+    for what in ("gains", "states", "correction_limit", "fallback_input"):
         mine, theirs = getattr(recorded, what), getattr(rerun, what)
         if (mine is None) != (theirs is None) or (mine is not None and mine.shape != theirs.shape):
             problems.append(f"feedback {what} recorded and re-run do not have the same shape")

@@ -124,9 +124,12 @@ def write_learned_law(learned: LearnedInput, path: str | os.PathLike[str]) -> No
     """
     law = learned.feedback
     limit = np.empty(0) if law.correction_limit is None else law.correction_limit
+    fallback = np.empty((0, law.feedforward.shape[1])) if law.fallback_input is None \
+        else law.fallback_input
     with open(path, "wb") as file:  # a file object: np.savez would append ".npz" to a name
         np.savez(file, feedforward=law.feedforward, gains=law.gains, states=law.states,
-                 correction_limit=limit, sample_time=np.float64(learned.sample_time),
+                 correction_limit=limit, fallback_input=fallback,
+                 sample_time=np.float64(learned.sample_time),
                  input_names=np.array(learned.joint_names), state_names=np.array(learned.state_names))
 
 
@@ -221,14 +224,15 @@ def read_learned_law(path: str | os.PathLike[str], joint_names: Sequence[str],
         number of samples.
     """
     path = Path(path)
-    keys = {"feedforward", "gains", "states", "correction_limit", "sample_time", "input_names",
-            "state_names"}
+    keys = {"feedforward", "gains", "states", "correction_limit", "fallback_input",
+            "sample_time", "input_names", "state_names"}
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {key: data[key] for key in data.files}
     except (OSError, ValueError) as error:
         raise ReferenceFileError(path, None, f"not a feedback law file ({error})") from None
-    if set(arrays) != keys:
+    # a law without a fallback input may leave that array out
+    if not keys - {"fallback_input"} <= set(arrays) <= keys:
         raise ReferenceFileError(path, None, f"arrays {sorted(arrays)}, expected {sorted(keys)}")
     names = [str(name) for name in arrays["input_names"]]
     states = tuple(str(name) for name in arrays["state_names"])
@@ -239,11 +243,12 @@ def read_learned_law(path: str | os.PathLike[str], joint_names: Sequence[str],
         raise ReferenceFileError(path, None, f"sample time {float(arrays['sample_time'])} s, the "
                                  f"learned input's {sample_time} s")
     order = [names.index(joint) for joint in joint_names]
-    limit = arrays["correction_limit"]
+    limit, fallback = arrays["correction_limit"], arrays.get("fallback_input", np.empty(0))
     try:
         law = FeedbackLaw(arrays["gains"][:, order, :], arrays["states"],
                           arrays["feedforward"][:, order],
-                          correction_limit=limit[order] if limit.size else None)
+                          correction_limit=limit[order] if limit.size else None,
+                          fallback_input=fallback[:, order] if fallback.size else None)
     except (ValueError, IndexError) as error:
         raise ReferenceFileError(path, None, str(error)) from None
     if len(states) != law.states.shape[1]:

@@ -2,7 +2,8 @@
 
 Layout (see ``InputTrajectory.msg``): ``feedback_gains[(n * R + r) * M + m] = K_n[r, m]``,
 ``feedback_states[n * M + m] = x_pred_m(n)`` for ``n = 0..N``, ``feedback_correction_limit[r]``
-(empty: unbounded), ``M = len(feedback_state_names)``. All four empty: no law.
+(empty: unbounded), ``feedback_fallback[n * R + r] = a_r(n)`` (empty: none),
+``M = len(feedback_state_names)``. All five empty: no law.
 
 Decoding checks lengths and names (inputs and states are matched by name like every other
 trajectory) but not whether the values are finite: a non-finite or implausibly large law is a
@@ -65,11 +66,15 @@ def feedback_fields(law: FeedbackLaw | None, state_names: Sequence[str]) -> dict
     """
     if law is None:
         return {"feedback_state_names": [], "feedback_gains": array.array("d"),
-                "feedback_states": array.array("d"), "feedback_correction_limit": array.array("d")}
+                "feedback_states": array.array("d"), "feedback_correction_limit": array.array("d"),
+                "feedback_fallback": array.array("d")}
     check_law_fits(law, law.feedforward, state_names)
     limit = array.array("d") if law.correction_limit is None else _to_float_array(law.correction_limit)
+    fallback = (array.array("d") if law.fallback_input is None
+                else _to_float_array(law.fallback_input))
     return {"feedback_state_names": list(state_names), "feedback_gains": _to_float_array(law.gains),
-            "feedback_states": _to_float_array(law.states), "feedback_correction_limit": limit}
+            "feedback_states": _to_float_array(law.states), "feedback_correction_limit": limit,
+            "feedback_fallback": fallback}
 
 
 def feedback_from_fields(msg: Any, feedforward: np.ndarray, input_names: Sequence[str],
@@ -99,7 +104,7 @@ def feedback_from_fields(msg: Any, feedforward: np.ndarray, input_names: Sequenc
         match, or a correction limit is negative.
     """
     fields = (msg.feedback_state_names, msg.feedback_gains, msg.feedback_states,
-              msg.feedback_correction_limit)
+              msg.feedback_correction_limit, msg.feedback_fallback)
     if not any(len(field) for field in fields):
         return None
     sent = _check_names(msg.feedback_state_names, "feedback state names")
@@ -117,6 +122,10 @@ def feedback_from_fields(msg: Any, feedforward: np.ndarray, input_names: Sequenc
     if limit.size not in (0, inputs):
         raise MessageError(f"feedback correction limit has {limit.size} values, expected 0 or "
                            f"{inputs}")
+    fallback = np.array(msg.feedback_fallback, dtype=np.float64)
+    if fallback.size not in (0, count * inputs):
+        raise MessageError(f"feedback fallback has {fallback.size} values, expected 0 or {count} "
+                           f"samples x {inputs} inputs = {count * inputs}")
     # index maps from the sender's order to the receiver's, checked by name
     state_order = reorder_columns(np.arange(states)[None], sent, wanted, "feedback state names")[0]
     input_order = reorder_columns(np.arange(inputs)[None], list(msg.input_names), input_names,
@@ -125,6 +134,8 @@ def feedback_from_fields(msg: Any, feedforward: np.ndarray, input_names: Sequenc
     predicted = predicted.reshape(count + 1, states)[:, state_order]
     try:
         return FeedbackLaw(gains, predicted, feedforward,
-                           correction_limit=limit[input_order] if limit.size else None)
+                           correction_limit=limit[input_order] if limit.size else None,
+                           fallback_input=(fallback.reshape(count, inputs)[:, input_order]
+                                           if fallback.size else None))
     except ValueError as error:
         raise MessageError(f"feedback law: {error}") from None

@@ -31,14 +31,17 @@ string mode
 uint8 phase
 
 # Feedback law of the trial (time-varying LQR around the feedforward, aimole_core.FeedbackLaw).
-# All four fields empty: feedforward only, data is applied as it is. Otherwise the node that
+# All five fields empty: feedforward only, data is applied as it is. Otherwise the node that
 # streams the torques applies at every sample n, from the state x(n) it has just received:
 #
-#   u(n) = clip(data(n) + clip(-K_n (x(n) - x_pred(n)), -c, c), -torque_limits, torque_limits)
+#   u(n) = clip(data(n) + clip(-K_n (x(n) - x_pred(n)), lo(n), hi(n)), -torque_limits, torque_limits)
 #
+# with lo(n) = min(0, a(n) - data(n)) - c and hi(n) = max(0, a(n) - data(n)) + c (a the fallback
+# input, c the correction limit; without a fallback lo = -c, hi = c; without a limit unbounded),
 # and records u in TrialResult.input. M = len(feedback_state_names); a receiver checks
-# len(feedback_gains) == N * R * M, len(feedback_states) == (N + 1) * M and
-# len(feedback_correction_limit) in (0, R), and matches states and inputs by name.
+# len(feedback_gains) == N * R * M, len(feedback_states) == (N + 1) * M,
+# len(feedback_correction_limit) in (0, R) and len(feedback_fallback) in (0, N * R), and
+# matches states and inputs by name.
 
 # State variable names, the columns of K_n and of x_pred (e.g. joint1_position, joint1_velocity).
 string[] feedback_state_names
@@ -53,3 +56,7 @@ float64[] feedback_states
 # Largest feedback correction |u(n) - data(n)| per input channel c_r [N m], in the order of
 # input_names; empty: the correction is bounded by the torque limits only.
 float64[] feedback_correction_limit
+
+# Fallback input a(n) [N m], flat, time-major like data: an input the correction may always move
+# the torque back to (the learner's verified input, beyond the limit c); empty: none.
+float64[] feedback_fallback
