@@ -142,7 +142,8 @@ class SampleHold:
         -------
         FeedbackLaw
             ``N`` samples: the block's gains and feedforward, the predicted states interpolated
-            between the knots, the fallback input held like the feedforward; the design's report (stability, weights, bound) unchanged.
+            between the knots, the fallback input held like the feedforward; the design's report
+            (stability, weights, bound) unchanged.
         """
         if self.hold == 1:
             return law
