@@ -9,7 +9,7 @@ from scipy.linalg import solve_discrete_are
 from aimole_core import (AIMOLE, FeedbackLaw, LearningProblem, can_apply_feedback, closed_loop_report,
                          design_feedback, learn, riccati_gains)
 from aimole_core.correction_bound import (best_trial_bound, correction_bound, demanded_correction,
-                                          measured_bound)
+                                          diverged, measured_bound, recorded_bounds)
 from aimole_core.feedback import stationary_cost, windowed_weights
 from core_plants import (FeedbackLinearPlant, LinearModel, LinearPlant, LoopedPlant,  # noqa: F401
                          NonlinearPlant3, one_blas_thread)
@@ -369,6 +369,45 @@ def test_a_worse_trial_cannot_raise_the_feedbacks_authority():
     assert best_trial_bound({}, errors) is None
     # the only trials with a law were worse than one without: no record to keep
     assert best_trial_bound({3: np.array([5.0, 5.0]), 4: np.array([50.0, 50.0])}, errors) is None
+
+
+def test_a_law_that_diverged_on_a_worse_trial_loses_the_authority_earned_before():
+    earned = {2: np.array([0.5, 0.5])}
+    limit, half_range = np.array([0.5, 0.5]), np.array([10.0, 10.0])
+    beyond_bound = np.full((10, 2), 2.0)  # beyond the bound, within the range: a disturbance
+    runaway = np.column_stack([np.full(10, 0.2), np.full(10, 60.0)])  # one input beyond any
+    assert not diverged(beyond_bound, half_range) and diverged(runaway, half_range)
+    assert not diverged(runaway, None)  # without input limits there is no range to exceed
+    assert not diverged(runaway, np.array([np.inf, np.inf]))
+    assert diverged(np.column_stack([np.full(10, 0.2), np.full(10, np.nan)]), half_range)
+    kept = recorded_bounds(earned, 3, beyond_bound, limit, half_range, failed=True)
+    assert sorted(kept) == [2, 3] and sorted(earned) == [2]  # the record passed in is unchanged
+    np.testing.assert_allclose(kept[3], [1.0, 1.0])  # 3 x RMS, at most twice the bound
+    assert recorded_bounds(earned, 3, runaway, limit, half_range, failed=True) == {}
+    # a runaway demand on a trial that still improved is a record like any other (capped at 2x)
+    record = recorded_bounds(earned, 3, runaway, limit, half_range, failed=False)
+    np.testing.assert_allclose(record[3], [0.6, 1.0])
+
+
+def test_after_a_law_diverged_on_the_plant_the_next_runs_within_the_trust_bound_alone():
+    # the input gain flips sign for one trial (a drive wired the wrong way round): the law made
+    # for the learned gain pushes the arm away, asks for more than any admissible input and the
+    # trial is worse than the best; the authority that earlier laws earned is not kept
+    plant = FeedbackLinearPlant(disturbance=0.02, seed=4)
+    reference = smooth_reference(50, [0.3, -0.2], plant.c @ plant.x0)
+    limits = (np.full(2, -1.5), np.full(2, 1.5))
+    learner = AIMOLE(reference, plant.c, 0.05, input_limits=limits, feedback=True)
+    problem = LearningProblem(reference, plant.c, limits, None, 0)
+    for _ in range(4):
+        x = plant.run_trial(learner.next_input(), feedback=learner.feedback_law)
+        learner.observe(plant.last_applied_input, x)
+    assert np.any(learner.feedback_law.correction_limit > learner.rule.feedback_bound(problem))
+    plant.b = -plant.b
+    x = plant.run_trial(learner.next_input(), feedback=learner.feedback_law)
+    learner.observe(plant.last_applied_input, x)
+    assert learner.normalized_errors[-1] > min(learner.normalized_errors[:-1])
+    trust = learner.rule.feedback_bound(problem)
+    np.testing.assert_allclose(learner.feedback_law.correction_limit, trust)
 
 
 def test_the_learner_bounds_the_correction_by_the_best_trials_measured_deviation():

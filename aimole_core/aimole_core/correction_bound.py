@@ -18,8 +18,18 @@ a trust radius it grows at most by :data:`GROWTH` per trial over the bound the t
 the plant did not follow, measured: demands 500 times the bound on a family member). The
 learner takes that record from the best trial so far, and only if that trial ran a law: a trial
 whose correction made things worse never becomes the best one, so a loop that diverges on the
-plant (its demand growing with its own action) cannot raise its authority by diverging. The bound of
-the next trial is the larger of the trust region's and the measured one
+plant (its demand growing with its own action) cannot raise its authority by diverging. Nor
+can it keep the authority an earlier law earned: a trial worse than the best before it whose
+law asked for more than any admissible input (:func:`diverged`) clears the record
+(:func:`recorded_bounds`), and the next laws run within the trust region's bound until a
+law-run trial is the best again. Measured on a family member whose best trial ran a law (with
+the first step anchored at the best probe, a variant): every later law regulated to a
+prediction the plant did not follow, demanded 5,700-14,500 N m RMS, ran at that trial's
+measured bound while the trust radius shrank to nothing, and twelve trials in a row ended at
+eps 25-33; the feedforward alone gave 0.94. The demand's own bound is no test of divergence:
+under a drifting disturbance a working law asks for more than it (0.35 N m RMS against 0.25),
+and clearing the record there took the feedback's authority away (tip 0.31 -> 30.4 mm). The
+bound of the next trial is the larger of the trust region's and the measured one
 (:func:`correction_bound`).
 
 The bound limits how far the law may push the input *beyond* the step and its anchor, not how
@@ -34,7 +44,7 @@ Beyond the anchor's input and the step's, a law that diverges stays within the b
 
 from __future__ import annotations
 
-from typing import Mapping, Optional, Sequence
+from typing import Dict, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -96,6 +106,63 @@ def measured_bound(demand: np.ndarray, limit: Optional[np.ndarray] = None) -> np
     if limit is not None:
         bound = np.minimum(bound, GROWTH * np.asarray(limit, dtype=float))
     return bound
+
+
+def diverged(demand: np.ndarray, half_range: Optional[np.ndarray]) -> bool:
+    """Whether a law asked, in RMS over the trial, for more than the input's half range on some
+    input: no admissible input could have delivered it.
+
+    A loop regulating to a prediction the plant does not follow asks for orders of magnitude
+    more than any input (see the module notes); a law that regulates a disturbance, even one
+    larger than its bound lets through, asks for a share of the range.
+
+    Parameters
+    ----------
+    demand : ndarray, shape (N, R)
+        :func:`demanded_correction`; a non-finite sample counts as beyond any range.
+    half_range : ndarray, shape (R,), optional
+        Half the width of the input limits per input (``None`` or infinite: never diverged).
+
+    Returns
+    -------
+    bool
+    """
+    if half_range is None:
+        return False
+    demand = np.asarray(demand, dtype=float)
+    finite = np.where(np.isfinite(demand), demand, np.inf)
+    return bool(np.any(np.sqrt(np.mean(finite**2, axis=0)) > np.asarray(half_range, dtype=float)))
+
+
+def recorded_bounds(bounds: Mapping[int, np.ndarray], trial_index: int, demand: np.ndarray,
+                    limit: Optional[np.ndarray], half_range: Optional[np.ndarray],
+                    failed: bool) -> Dict[int, np.ndarray]:
+    """The record of measured bounds after a trial that ran a law.
+
+    Parameters
+    ----------
+    bounds : mapping of int to ndarray, shape (R,)
+        The record before the trial (0-based trial index to :func:`measured_bound`); unchanged.
+    trial_index : int
+        The trial's 0-based index.
+    demand : ndarray, shape (N, R)
+        Its :func:`demanded_correction`.
+    limit : ndarray, shape (R,), optional
+        Its law's :attr:`.FeedbackLaw.correction_limit`.
+    half_range : ndarray, shape (R,), optional
+        Half the width of the input limits (:func:`diverged`).
+    failed : bool
+        Whether the trial was worse than the best trial before it.
+
+    Returns
+    -------
+    dict of int to ndarray
+        Empty if the trial failed and its law :func:`diverged` (the authority earned before is
+        not kept); otherwise the record with the trial's :func:`measured_bound` added.
+    """
+    if failed and diverged(demand, half_range):
+        return {}
+    return {**bounds, trial_index: measured_bound(demand, limit)}
 
 
 def best_trial_bound(bounds: Mapping[int, np.ndarray],

@@ -48,7 +48,7 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Type, Union
 import numpy as np
 
 from .correction_bound import (best_trial_bound, correction_bound, demanded_correction,
-                               measured_bound)
+                               recorded_bounds)
 from .dynamics_model import GPDynamicsModel
 from .excitation import ExcitationSearch, noise_std_estimate
 from .feedback import FeedbackLaw, design_feedback
@@ -436,10 +436,13 @@ class AIMOLE:
                                   self.noise_std, self.seed, self.feedback)
         report, model, warm, seconds = self.last_report, self.model, self._warm_starts, 0.0
         state_noise, law, refusal = self.state_noise, None, None
-        measured_bounds = dict(self._measured_bounds)
+        measured_bounds = self._measured_bounds
         if self.feedback_law is not None:
-            measured_bounds[trial.index] = measured_bound(
-                demanded_correction(self.feedback_law, x_measured), self.feedback_law.correction_limit)
+            half_range = (None if self.input_limits is None
+                          else 0.5 * (self.input_limits[1] - self.input_limits[0]))
+            measured_bounds = recorded_bounds(
+                measured_bounds, trial.index, demanded_correction(self.feedback_law, x_measured),
+                self.feedback_law.correction_limit, half_range, eps > min(self.normalized_errors))
         if phase == "probing":
             excitation = excitation.proposal_after(outputs, x[0] @ self.output_matrix.T)
             # the same white-noise floor estimate on every state (velocities included)
