@@ -24,7 +24,7 @@ law asked for more than any admissible input (:func:`diverged`) clears the recor
 (:func:`recorded_bounds`), and the next laws run within the trust region's bound until a
 law-run trial is the best again. Measured on a family member whose best trial ran a law (with
 the first step anchored at the best probe, a variant): every later law regulated to a
-prediction the plant did not follow, demanded 5,700-14,500 N m RMS, ran at that trial's
+prediction the plant did not follow, demanded 5,600-14,500 N m RMS, ran at that trial's
 measured bound while the trust radius shrank to nothing, and twelve trials in a row ended at
 eps 25-33; the feedforward alone gave 0.94. The demand's own bound is no test of divergence:
 under a drifting disturbance a working law asks for more than it (0.35 N m RMS against 0.25),
