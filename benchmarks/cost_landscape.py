@@ -26,7 +26,7 @@ not of the noise.
 Usage (from the repository root)::
 
     PYTHONPATH=aimole_core:scara_task:sim_scara:benchmarks .venv/bin/python \\
-        benchmarks/cost_landscape.py --output docs/benchmarks/cost_landscape.json
+        benchmarks/cost_landscape.py --output /tmp/cost_landscape.json
 """
 
 from __future__ import annotations

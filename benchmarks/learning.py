@@ -28,7 +28,7 @@ Usage (from the repository root)::
     ... benchmarks/learning.py --sweep --seeds 1
     ... benchmarks/learning.py --family --members 10 --targets
     ... benchmarks/learning.py --disturbances --seeds 3 --methods aimole aimole_feedback pd_ilc \
-        pd_feedback --tuned-from docs/benchmarks/learning_seeds012.json --tag feedback
+        pd_feedback --tuned-from docs/benchmarks/fixed.json --tag feedback
 
 ``--family`` runs the held-out members of the randomised plant family (``plant_family.py``),
 with the baselines' gains tuned once on tuning members (``family_baselines.py``); ``--targets``

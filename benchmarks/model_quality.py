@@ -29,7 +29,7 @@ and writes every per-trial figure to a JSON file.
 Usage (from the repository root)::
 
     PYTHONPATH=aimole_core:scara_task:sim_scara:benchmarks .venv/bin/python \\
-        benchmarks/model_quality.py --output docs/benchmarks/model_quality.json
+        benchmarks/model_quality.py --output /tmp/model_quality.json
 """
 
 from __future__ import annotations

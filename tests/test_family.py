@@ -240,6 +240,39 @@ def test_paired_runs_refuse_what_cannot_be_paired():
         paired_ratios({"a | r | 0": run_record(0.0, 1.0)}, {"a | r | 0": run_record(0.1, 1.0)}, "eps15")
 
 
+def _tip_run(rms, peak, eps=(1.0, 0.5)):
+    return {"eps": list(eps), "tip_rms_mm_per_trial": list(rms), "tip_max_mm_per_trial": list(peak)}
+
+
+def test_disturbance_targets_compare_the_same_seeds_with_and_without_the_disturbance():
+    from disturbance_targets import report as disturbance_report, seed_ratios, tip_at, within_tip_targets
+
+    quiet = [0.05] * 10 + [0.04] * 5
+    results = {
+        "aimole_feedback | default | r | 0": _tip_run([1.0] * 9 + [0.05] + [0.04] * 5, [0.2] * 15),
+        "aimole_feedback | default | r | 1": _tip_run([1.0] * 9 + [0.2] + [0.1] * 5, [0.9] * 15),
+        "aimole_feedback | default | r | 2": _tip_run(quiet, [0.3] * 15, eps=(1.0, 1.6, 0.1)),
+        "aimole_feedback | drift | r | 0": _tip_run([0.1] * 15, [0.4] * 15),
+        "aimole_feedback | drift | r | 1": _tip_run([0.6] * 15, [0.9] * 15),
+        "pd_feedback | drift | r | 0": _tip_run([0.5], [1.0]),
+        "pd_feedback | drift | r | 1": _tip_run([0.5], [1.0]),
+    }
+    plain = {s: results[f"aimole_feedback | default | r | {s}"] for s in range(3)}
+    shaken = {s: results[f"aimole_feedback | drift | r | {s}"] for s in range(2)}
+    assert tip_at(plain[1], 10) == 0.2 and tip_at(results["pd_feedback | drift | r | 0"], 15) == 0.5
+    assert tip_at(plain[1], 15, "max") == 0.9
+    assert seed_ratios(shaken, plain, 10) == pytest.approx([2.0, 3.0])  # seed 2 has no disturbed run
+    assert within_tip_targets(plain.values(), 10) == 2  # seed 1: RMS 0.2 at trial 10
+    lines = disturbance_report(results, "aimole_feedback", ["pd_feedback"]).splitlines()
+    assert lines[0].startswith("r, no disturbance, 3 seeds: trial 10 tip RMS 0.05 / 0.2 mm")
+    assert "at trial 10: 2 of 3; trials above eps 1.5: 1" in lines[0]
+    # trial 10: disturbed median 0.35 over the undisturbed median of seeds 0-1, 0.125: 2.8x;
+    # the baseline's 0.5 is worse than 0.35
+    assert ("trial 10: 0.35 / 0.6 mm, 2.8x the same seeds' undisturbed median (per seed 2-3x), "
+            "pd_feedback 0.5, better than every baseline: yes") in lines[1]
+    assert "trial 15: 0.35 / 0.6 mm, 5x" in lines[1] and "(per seed 2.5-6x)" in lines[1]
+
+
 def test_stall_windows_known_answers():
     # halving exactly every 3 trials: no stall
     assert stall_windows([1, 1, 1, 0.5, 0.5, 0.5, 0.25], floor=0.0) == 0

@@ -24,7 +24,7 @@ horizon (:func:`windowed_weights`). The block norms of a mechanical plant's lift
 like the square of the horizon (a double integrator's response to a constant torque), so the
 ratio ``Q / R`` falls like its fourth power: with the whole trial (the ILC's weights, as in the
 method's authors' code) the LQR is far too soft to reject anything (measured on the simulated
-SCARA: position gains of 1-3 N m/rad, where a tuned PD loop uses 300-1000;
+SCARA: position gains of 1.2-32 N m/rad, where a tuned PD loop uses 300-1000;
 docs/BENCHMARKS.md). The ILC acts once per trial through the whole trial's map; a feedback acts
 once per sample through the map of one sample, ``C B_n``. The default ``horizon = 1`` therefore
 takes the block norms of ``C B_n`` (the worst case over ``n``): the ILC's rule applied to the
