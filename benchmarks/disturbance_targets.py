@@ -27,7 +27,7 @@ from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
-from targets import TIP_MAX_TARGET_MM, TIP_RMS_TARGET_MM, WILD_EPS
+from targets import TIP_MAX_TARGET_MM, TIP_RMS_TARGET_MM, WILD_EPS, value_at, wild_trials
 
 UNDISTURBED = "default"
 #: The trial by which issue 14 asks for the sub-millimetre tip, and the last trial.
@@ -46,13 +46,12 @@ def runs_by_seed(results: Mapping, method: str, variant: str, reference: str) ->
     return runs
 
 
-def tip_at(run: Mapping, trial: int, kind: str = "rms") -> float:
+def tip_at(run: Mapping, trial: int, kind: str = "rms") -> Optional[float]:
     """Tip RMS (``kind="rms"``) or maximum (``"max"``) of a run at ``trial`` (1-based), mm.
 
-    A one-trial run (PD feedback: no learning) has its trial at every trial.
+    A one-trial run (PD feedback: no learning) has its trial at every trial (:func:`.value_at`).
     """
-    values = run[f"tip_{kind}_mm_per_trial"]
-    return float(values[min(trial, len(values)) - 1])
+    return value_at(run[f"tip_{kind}_mm_per_trial"], trial)
 
 
 def seed_ratios(disturbed: Mapping[int, Mapping], undisturbed: Mapping[int, Mapping],
@@ -85,7 +84,7 @@ def report(results: Mapping, method: str, baselines: Sequence[str]) -> str:
             continue
         rms10 = [tip_at(r, 10) for r in plain.values()]
         max10 = [tip_at(r, 10, "max") for r in plain.values()]
-        wild = sum(sum(e > WILD_EPS for e in r["eps"]) for r in plain.values())
+        wild = sum(wild_trials(r["eps"]) for r in plain.values())
         lines.append(f"{reference}, no disturbance, {len(plain)} seeds: trial 10 tip RMS "
                      f"{np.median(rms10):.3g} / {max(rms10):.3g} mm, max {np.median(max10):.3g} / "
                      f"{max(max10):.3g} mm (median / worst); within {TIP_RMS_TARGET_MM:g} / "
@@ -95,7 +94,7 @@ def report(results: Mapping, method: str, baselines: Sequence[str]) -> str:
             shaken = runs_by_seed(results, method, variant, reference)
             if not shaken:
                 continue
-            wild = sum(sum(e > WILD_EPS for e in r["eps"]) for r in shaken.values())
+            wild = sum(wild_trials(r["eps"]) for r in shaken.values())
             parts = []
             for trial in TRIALS:
                 ratios = seed_ratios(shaken, plain, trial)
